@@ -1,0 +1,1 @@
+"""atmos_jax: differentiable daylight sky scattering (public face)."""

@@ -1,0 +1,1 @@
+"""fitting: inverse estimation for atmos_jax (public face)."""
