@@ -1,0 +1,355 @@
+"""Scene files (JSON) for ``atmos-fit``: sun, camera, colour, mask, units.
+
+The format is fixed by ``docs/scene-format.md``. :func:`load_scene` reads a
+scene file, applies overrides (CLI flags, same nested structure; they win),
+validates everything that is not camera-model specific, and returns a
+:class:`Scene`. The camera stays a plain dict; ``atmos_jax._camera.
+camera_from_dict`` builds and checks it (only a missing ``model`` is checked
+here). Errors are :class:`~fitting._errors.InputError` with a one-line message.
+
+Example
+-------
+>>> s = load_scene(overrides={"sun": {"zenith_deg": 50, "azimuth_deg": 135}})
+>>> s.sun_zenith_deg, s.sun_azimuth_deg, s.color_space
+(50.0, 135.0, 'linear-srgb')
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import pathlib
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+
+from ._errors import InputError
+from ._solar_position import parse_time_utc, solar_position
+
+__all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS"]
+
+COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera")
+ENCODINGS = ("linear", "srgb")
+RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
+_KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
+          "toa_spectrum", "airmass"}
+_SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
+_SUN_TIME_KEYS = {"time", "latitude_deg", "longitude_deg", "altitude_m"}
+
+
+@dataclass
+class Scene:
+    """A validated scene description.
+
+    Attributes
+    ----------
+    sun_zenith_deg, sun_azimuth_deg : float or None
+        Sun direction (deg; azimuth clockwise from north). Both None only when
+        ``airmass`` is given (direct-beam data without a sun block).
+    sun_source : {"angles", "time", None}
+        Which sun form the file used; with "time" the angles were computed
+        (NOAA algorithm, geometric sun unless ``sun.refraction`` is true).
+    time_utc : datetime or None; latitude_deg, longitude_deg, altitude_m : float or None
+        The place and time of the "time" form.
+    camera : dict or None
+        The camera block as given (``model`` checked to exist); build it with
+        ``atmos_jax._camera.camera_from_dict``.
+    color_space : str
+        ``linear-srgb`` (default), ``srgb``, ``xyz`` or ``camera``.
+    color_camera : str or None
+        colour-science spectral-sensitivity name, for ``color_space == "camera"``.
+    color_encoding : {"linear", "srgb", None}
+        Transfer function of stored values; None = the reader's default
+        (linear for float files, sRGB for 8/16-bit ones; ``srgb`` space -> "srgb").
+    mask : pathlib.Path or None
+        Mask image, resolved relative to the scene file's folder.
+    calibrated : bool; radiance_units : str or None
+        Absolute calibration flag and units (photos: must be given together).
+    toa_spectrum : pathlib.Path, "transmittance" or None
+        Direct-beam normalisation: a CSV of extraterrestrial irradiance, or the
+        literal "transmittance" when the data are already normalised.
+    airmass : float or None
+        Relative optical air mass (>= 1) for direct-beam data.
+    extra : dict
+        Unknown top-level fields (kept, not interpreted); unknown keys of the
+        sun/color blocks under ``extra["sun"]`` / ``extra["color"]``.
+    path : pathlib.Path or None
+        The scene file (None when built from overrides only).
+    raw : dict
+        The merged JSON (file + overrides), for provenance.
+    """
+
+    sun_zenith_deg: float | None = None
+    sun_azimuth_deg: float | None = None
+    sun_source: str | None = None
+    time_utc: datetime | None = None
+    latitude_deg: float | None = None
+    longitude_deg: float | None = None
+    altitude_m: float | None = None
+    camera: dict | None = None
+    color_space: str = "linear-srgb"
+    color_camera: str | None = None
+    color_encoding: str | None = None
+    mask: pathlib.Path | None = None
+    calibrated: bool = False
+    radiance_units: str | None = None
+    toa_spectrum: pathlib.Path | str | None = None
+    airmass: float | None = None
+    extra: dict = field(default_factory=dict)
+    path: pathlib.Path | None = None
+    raw: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict of the validated fields (for result.json)."""
+        d = {
+            "sun": {"zenith_deg": self.sun_zenith_deg, "azimuth_deg": self.sun_azimuth_deg,
+                    "source": self.sun_source},
+            "camera": self.camera,
+            "color": {"space": self.color_space, "camera": self.color_camera,
+                      "encoding": self.color_encoding},
+            "mask": str(self.mask) if self.mask is not None else None,
+            "calibrated": self.calibrated, "radiance_units": self.radiance_units,
+            "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
+            "airmass": self.airmass, "path": str(self.path) if self.path else None,
+        }
+        if self.time_utc is not None:
+            d["sun"].update(time=self.time_utc.isoformat().replace("+00:00", "Z"),
+                            latitude_deg=self.latitude_deg, longitude_deg=self.longitude_deg,
+                            altitude_m=self.altitude_m)
+        if self.extra:
+            d["extra"] = self.extra
+        return d
+
+
+def _number(value, what: str, fix: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = float(value) if isinstance(value, str) else None
+        except ValueError:
+            value = None
+        if value is None:
+            raise InputError(f"{what} is not a number", fix)
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"{what} is {value}, not a finite number", fix)
+    return value
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if v is None:
+            continue
+        if k == "sun" and isinstance(v, dict) and isinstance(out.get("sun"), dict) and (
+                set(v) & (_SUN_ANGLE_KEYS | {"time"})):
+            out["sun"] = copy.deepcopy(v)  # a new sun form replaces the file's sun
+        elif k == "camera" and isinstance(v, dict) and isinstance(out.get("camera"), dict) and (
+                "model" in v and v["model"] != out["camera"].get("model")):
+            out["camera"] = copy.deepcopy(v)  # another model: drop the old model's fields
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _read_json(path: pathlib.Path) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"scene file {path} does not exist", "check the path") from None
+    except IsADirectoryError:
+        raise InputError(f"scene file {path} is a folder", "give the .json file inside it") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read scene file {path}: {e}",
+                         "give a readable UTF-8 JSON file") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"scene file {path.name} is not valid JSON: {e.msg} at line {e.lineno} "
+                         f"column {e.colno}", "correct the JSON syntax there (quotes, commas, braces)") from None
+    if not isinstance(data, dict):
+        raise InputError(f"scene file {path.name} holds a JSON {type(data).__name__}, not an object",
+                         'wrap the fields in {...}, e.g. {"sun": {...}, "camera": {...}}')
+    return data
+
+
+def _sun(raw: dict, scene: Scene, where: str) -> None:
+    sun = raw.get("sun")
+    if sun is None:
+        if scene.airmass is not None:
+            return
+        raise InputError(f"{where} gives no sun position",
+                         'add "sun": {"zenith_deg": .., "azimuth_deg": ..} or "sun": {"time": '
+                         '"2013-05-27T15:45:00Z", "latitude_deg": .., "longitude_deg": ..}')
+    if not isinstance(sun, dict):
+        raise InputError(f'{where}: "sun" must be an object, not {json.dumps(sun)[:40]}',
+                         'write "sun": {"zenith_deg": 50, "azimuth_deg": 135}')
+    has_angles = bool(set(sun) & _SUN_ANGLE_KEYS)
+    has_time = bool(set(sun) & {"time", "latitude_deg", "longitude_deg"})
+    unknown = {k: v for k, v in sun.items() if k not in _SUN_ANGLE_KEYS | _SUN_TIME_KEYS | {"refraction"}}
+    if unknown:
+        scene.extra["sun"] = unknown
+    if has_angles and has_time:
+        raise InputError(f"{where}: the sun gives both angles (zenith_deg/azimuth_deg) and time/place, "
+                         "which may contradict each other", "keep only one of the two forms")
+    if not has_angles and not has_time:
+        raise InputError(f"{where}: the sun block has neither zenith_deg+azimuth_deg nor time+latitude_deg+"
+                         f"longitude_deg (found keys: {', '.join(sorted(sun)) or 'none'})",
+                         "give one of the two forms")
+    if has_angles:
+        missing = sorted(_SUN_ANGLE_KEYS - set(sun))
+        if missing:
+            raise InputError(f"{where}: the sun lacks {missing[0]}", "give both zenith_deg and azimuth_deg")
+        z = _number(sun["zenith_deg"], "sun zenith_deg", "give degrees from straight up")
+        a = _number(sun["azimuth_deg"], "sun azimuth_deg", "give degrees clockwise from north")
+        scene.sun_source = "angles"
+    else:
+        missing = [k for k in ("time", "latitude_deg", "longitude_deg") if k not in sun]
+        if missing:
+            raise InputError(f"{where}: the sun gives a time/place but lacks {missing[0]}",
+                             "give time (ISO-8601 UTC, e.g. 2013-05-27T15:45:00Z), latitude_deg and longitude_deg")
+        scene.time_utc = parse_time_utc(sun["time"])
+        scene.latitude_deg = _number(sun["latitude_deg"], "sun latitude_deg", "give degrees north")
+        scene.longitude_deg = _number(sun["longitude_deg"], "sun longitude_deg", "give degrees east")
+        scene.altitude_m = _number(sun.get("altitude_m", 0.0), "sun altitude_m", "give metres")
+        z, a = solar_position(scene.time_utc, scene.latitude_deg, scene.longitude_deg,
+                              scene.altitude_m, refraction=bool(sun.get("refraction", False)))
+        scene.sun_source = "time"
+    if not 0.0 <= z <= 180.0:
+        raise InputError(f"{where}: sun zenith {z:g} deg is outside [0, 180]",
+                         "give the zenith angle in degrees from straight up (0 = overhead, 90 = horizon)")
+    if z >= 90.0:
+        raise InputError(f"the sun is below the horizon (zenith {z:.1f} deg); single-scattering daylight "
+                         "models need the sun above the horizon",
+                         "check the sun angles, or the time (UTC!) and the place (longitude east positive)")
+    scene.sun_zenith_deg, scene.sun_azimuth_deg = float(z), float(a) % 360.0
+
+
+def _color(raw: dict, scene: Scene, where: str) -> None:
+    color = raw.get("color", {})
+    if isinstance(color, str):
+        color = {"space": color}
+    if not isinstance(color, dict):
+        raise InputError(f'{where}: "color" must be an object', 'write "color": {"space": "linear-srgb"}')
+    space = color.get("space", "linear-srgb")
+    if space not in COLOR_SPACES:
+        raise InputError(f"{where}: unknown colour space {space!r}",
+                         f"use one of {', '.join(COLOR_SPACES)}")
+    enc = color.get("encoding")
+    if enc is not None and enc not in ENCODINGS:
+        raise InputError(f"{where}: unknown colour encoding {enc!r}", "use linear or srgb")
+    if space == "srgb" and enc is None:
+        enc = "srgb"
+    cam = color.get("camera")
+    if space == "camera":
+        if not isinstance(cam, str) or not cam:
+            raise InputError(f'{where}: colour space "camera" needs color.camera naming a spectral-sensitivity set',
+                             'add e.g. "camera": "Nikon 5100 (NPL)" (a key of colour.MSDS_CAMERA_SENSITIVITIES)')
+        import colour  # lazy: heavy import, only for this check
+
+        known = list(colour.MSDS_CAMERA_SENSITIVITIES.keys())
+        if cam not in known:
+            import difflib
+            near = difflib.get_close_matches(cam, known, n=3, cutoff=0.3)
+            raise InputError(f"{where}: camera sensitivities {cam!r} are not known to colour-science",
+                             f"use one of {', '.join(near or known[:5])}, ... (colour.MSDS_CAMERA_SENSITIVITIES)")
+    unknown = {k: v for k, v in color.items() if k not in ("space", "encoding", "camera")}
+    if unknown:
+        scene.extra["color"] = unknown
+    scene.color_space, scene.color_encoding, scene.color_camera = space, enc, cam
+
+
+def load_scene(path=None, overrides: dict | None = None) -> Scene:
+    """Read, merge and validate a scene file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path or None
+        JSON scene file (docs/scene-format.md). None: use ``overrides`` only.
+    overrides : dict or None
+        Same structure as the file (e.g. ``{"sun": {"zenith_deg": 40,
+        "azimuth_deg": 180}, "mask": "m.png"}``); values win over the file's.
+        A sun override with a sun form replaces the file's whole sun block.
+        Relative paths in overrides are relative to the current directory.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    InputError
+        Malformed JSON (with line and column), no/contradictory/partial sun,
+        sun below the horizon, unknown colour space or units, a camera without
+        ``model``, bad airmass, ...
+
+    Example
+    -------
+    >>> load_scene("scene.json", {"color": {"space": "srgb"}})  # doctest: +SKIP
+    """
+    base: dict[str, Any] = {}
+    folder = pathlib.Path.cwd()
+    where = "the scene"
+    p = None
+    if path is not None:
+        p = pathlib.Path(path)
+        base = _read_json(p)
+        folder = p.resolve().parent
+        where = f"scene file {p.name}"
+        for key in ("mask", "toa_spectrum"):  # resolve file-relative paths before merging
+            v = base.get(key)
+            if isinstance(v, str) and v and not (key == "toa_spectrum" and v == "transmittance"):
+                base[key] = str((folder / v))
+    if overrides is not None and not isinstance(overrides, dict):
+        raise InputError("scene overrides must be a dict with the scene file's structure",
+                         'pass e.g. {"sun": {"zenith_deg": 40, "azimuth_deg": 180}}')
+    raw = _merge(base, overrides or {})
+    scene = Scene(path=p, raw=raw)
+    scene.extra.update({k: v for k, v in raw.items() if k not in _KNOWN})
+
+    am = raw.get("airmass")
+    if am is not None:
+        am = _number(am, f"{where}: airmass", "give the relative optical air mass (>= 1)")
+        if am < 1.0:
+            raise InputError(f"{where}: airmass {am:g} is below 1", "give the relative optical air mass (>= 1)")
+        scene.airmass = am
+    _sun(raw, scene, where)
+
+    cam = raw.get("camera")
+    if cam is not None:
+        if not isinstance(cam, dict):
+            raise InputError(f'{where}: "camera" must be an object', 'write "camera": {"model": "pinhole", ...}')
+        if "model" not in cam:
+            raise InputError(f"{where}: the camera has no model",
+                             'add "model": one of pinhole, fisheye-equidistant, equirectangular, '
+                             "fisheye-kannala-brandt")
+        scene.camera = copy.deepcopy(cam)
+    _color(raw, scene, where)
+
+    mask = raw.get("mask")
+    if mask is not None:
+        if not isinstance(mask, str) or not mask:
+            raise InputError(f'{where}: "mask" must be a file name', 'write "mask": "sky_mask.png"')
+        scene.mask = pathlib.Path(mask)
+
+    cal = raw.get("calibrated", False)
+    if not isinstance(cal, bool):
+        raise InputError(f'{where}: "calibrated" is {json.dumps(cal)}, not true/false', "write true or false")
+    units = raw.get("radiance_units")
+    if units is not None and units not in RADIANCE_UNITS:
+        raise InputError(f"{where}: unknown radiance_units {units!r}",
+                         f"use one of {', '.join(repr(u) for u in RADIANCE_UNITS)}")
+    if cal and units is None:
+        raise InputError(f'{where}: "calibrated": true needs "radiance_units"',
+                         'add "radiance_units": "W m-2 sr-1 nm-1", or set "calibrated": false')
+    scene.calibrated, scene.radiance_units = cal, units
+
+    toa = raw.get("toa_spectrum")
+    if toa is not None:
+        if not isinstance(toa, str) or not toa:
+            raise InputError(f'{where}: "toa_spectrum" must be a CSV file name or "transmittance"',
+                             'write "toa_spectrum": "toa.csv" or "transmittance"')
+        scene.toa_spectrum = toa if toa == "transmittance" else pathlib.Path(toa)
+    return scene
