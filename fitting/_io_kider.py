@@ -1,0 +1,165 @@
+"""Kider et al. (2014) Cornell sky-radiance scans (ASD FieldSpec, 81 directions).
+
+A scan folder ``<date>___<HH.MM.SS>/`` holds 81 files
+``<date>___<time>_-_<i>____<azimuth>___<elevation>.asd.rad.txt`` (one header
+line, then ``wavelength_nm<TAB>radiance`` for 350..2500 nm, W m-2 sr-1 nm-1).
+Conversions done here: the file-name azimuth is COUNTER-clockwise from north,
+so azimuth_cw = (360 - azimuth) mod 360; view zenith = 90 - elevation; times
+are local EDT (UTC-4). Sample 0 (north, lowest ring) is known to be wrong and
+is dropped unless ``keep_sample0=True``. Known caveat (clear-sky-models): the
+measured sun azimuth is offset from the theoretical one and drifts; a scan
+lasts ~5 min, the file time is its start.
+
+Example
+-------
+>>> scan = read_kider_scan(".../2013-05-27___11.45.00")       # doctest: +SKIP
+>>> scan.radiance.shape                                        # doctest: +SKIP
+(80, 16)
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import re
+from dataclasses import dataclass
+from datetime import datetime, timedelta, timezone
+
+import numpy as np
+
+from ._errors import InputError
+from ._io_spectra import SkySpectra, write_sky_spectra_csv
+from ._solar_position import solar_position
+
+__all__ = ["KiderScan", "read_kider_scan", "kider_to_csv", "KIDER_SITE", "DEFAULT_WAVELENGTHS_NM"]
+
+KIDER_SITE = {"latitude_deg": 42.443449, "longitude_deg": -76.481962}  # Rhodes Hall roof (README)
+DEFAULT_WAVELENGTHS_NM = tuple(range(400, 701, 20))
+_NAME = re.compile(r"^(\d{4}-\d{2}-\d{2})___(\d{2})\.(\d{2})\.(\d{2})_-_(\d+)____([-\d.]+)___([-\d.]+)\.asd\.rad\.txt$")
+
+
+@dataclass
+class KiderScan:
+    """One Kider scan, reduced to selected wavelengths.
+
+    sample_index (N,) int; view_zenith_deg, view_azimuth_deg (N,) deg (azimuth
+    clockwise from north); wavelength_nm (L,); radiance (N, L) W m-2 sr-1 nm-1
+    (mean over +-half_width_nm); time_utc (scan start); utc_offset_hours;
+    sun_zenith_deg, sun_azimuth_deg (NOAA, geometric) at time_utc; folder.
+    """
+
+    sample_index: np.ndarray
+    view_zenith_deg: np.ndarray
+    view_azimuth_deg: np.ndarray
+    wavelength_nm: np.ndarray
+    radiance: np.ndarray
+    time_utc: datetime
+    utc_offset_hours: float
+    latitude_deg: float
+    longitude_deg: float
+    sun_zenith_deg: float
+    sun_azimuth_deg: float
+    folder: pathlib.Path
+
+    def to_sky_spectra(self) -> SkySpectra:
+        """Long-format samples (one per direction and wavelength)."""
+        n, m = self.radiance.shape
+        return SkySpectra(wavelength_nm=np.tile(self.wavelength_nm, n),
+                          view_zenith_deg=np.repeat(self.view_zenith_deg, m),
+                          view_azimuth_deg=np.repeat(self.view_azimuth_deg, m),
+                          radiance=self.radiance.reshape(-1))
+
+
+def _read_asd(f: pathlib.Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        lines = f.read_text(encoding="latin-1").splitlines()
+        a = np.array([[float(x) for x in ln.split()] for ln in lines[1:] if ln.strip()])
+    except (OSError, ValueError) as e:
+        raise InputError(f"cannot read ASD file {f.name}: {e}", "give an unmodified .asd.rad.txt file") from None
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise InputError(f"ASD file {f.name} does not hold two columns (wavelength, radiance)",
+                         "give an unmodified .asd.rad.txt file")
+    return a[:, 0], a[:, 1]
+
+
+def read_kider_scan(folder, wavelengths_nm=DEFAULT_WAVELENGTHS_NM, half_width_nm: float = 2.0,
+                    keep_sample0: bool = False, utc_offset_hours: float = -4.0,
+                    latitude_deg: float = KIDER_SITE["latitude_deg"],
+                    longitude_deg: float = KIDER_SITE["longitude_deg"]) -> KiderScan:
+    """Read a scan folder and average each spectrum over ``wavelength +- half_width_nm``.
+
+    Parameters
+    ----------
+    folder : path to ``<date>___<HH.MM.SS>`` holding the ``*.asd.rad.txt`` files
+    wavelengths_nm : sequence of nm (default 400..700 step 20)
+    half_width_nm : averaging half width, nm
+    keep_sample0 : keep the known-bad sample 0
+    utc_offset_hours : local time - UTC of the file names (EDT: -4)
+    """
+    d = pathlib.Path(folder)
+    if not d.is_dir():
+        raise InputError(f"Kider scan folder {d} does not exist", "give the extracted <date>___<HH.MM.SS> folder")
+    files = []
+    for f in sorted(d.iterdir()):
+        m = _NAME.match(f.name)
+        if m:
+            files.append((int(m.group(5)), float(m.group(6)), float(m.group(7)), m, f))
+    if not files:
+        raise InputError(f"folder {d.name} holds no *.asd.rad.txt Kider files",
+                         "extract the .7z archive (pip install py7zr) and give its inner folder")
+    files.sort(key=lambda t: t[0])
+    m0 = files[0][3]
+    local = datetime.strptime(f"{m0.group(1)} {m0.group(2)}:{m0.group(3)}:{m0.group(4)}", "%Y-%m-%d %H:%M:%S")
+    t_utc = (local - timedelta(hours=utc_offset_hours)).replace(tzinfo=timezone.utc)
+    wls = np.asarray(wavelengths_nm, dtype=np.float64)
+    idx, vz, vaz, rad = [], [], [], []
+    for i, az_ccw, elev, _, f in files:
+        if i == 0 and not keep_sample0:
+            continue
+        lam, val = _read_asd(f)
+        row = []
+        for w in wls:
+            sel = np.abs(lam - w) <= half_width_nm + 1e-9
+            if not sel.any():
+                raise InputError(f"ASD file {f.name} has no samples within {half_width_nm} nm of {w:g} nm",
+                                 "choose wavelengths in 350..2500 nm")
+            row.append(float(np.mean(val[sel])))
+        idx.append(i)
+        vz.append(90.0 - elev)
+        vaz.append((360.0 - az_ccw) % 360.0)
+        rad.append(row)
+    z, a = solar_position(t_utc, latitude_deg, longitude_deg)
+    return KiderScan(sample_index=np.array(idx), view_zenith_deg=np.array(vz), view_azimuth_deg=np.array(vaz),
+                     wavelength_nm=wls, radiance=np.array(rad), time_utc=t_utc, utc_offset_hours=utc_offset_hours,
+                     latitude_deg=latitude_deg, longitude_deg=longitude_deg, sun_zenith_deg=z, sun_azimuth_deg=a,
+                     folder=d)
+
+
+def kider_to_csv(folder, out_dir, name: str | None = None, **kw) -> tuple[pathlib.Path, pathlib.Path]:
+    """Write ``<name>.csv`` (long format) and ``<name>.json`` (scene) for a Kider scan.
+
+    The scene gives the sun as time + place (computed by ``load_scene``) and
+    ``"radiance_units": "W m-2 sr-1 nm-1"``. Returns (csv_path, scene_path).
+    """
+    scan = read_kider_scan(folder, **kw)
+    out = pathlib.Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create {out}: {e.strerror or e}", "give a writable folder") from None
+    name = name or scan.folder.name
+    csv_path = write_sky_spectra_csv(out / f"{name}.csv", scan.to_sky_spectra())
+    scene = {
+        "sun": {"time": scan.time_utc.strftime("%Y-%m-%dT%H:%M:%SZ"), "latitude_deg": scan.latitude_deg,
+                "longitude_deg": scan.longitude_deg},
+        "radiance_units": "W m-2 sr-1 nm-1",
+        "data": csv_path.name,
+        "_note": (f"Kider et al. 2014 scan {scan.folder.name} (local EDT, UTC{scan.utc_offset_hours:+g} h); "
+                  f"sun at the scan start: zenith {scan.sun_zenith_deg:.2f}, azimuth {scan.sun_azimuth_deg:.2f} "
+                  "deg (geometric); the scan lasts ~5 min and the measured sun azimuth is known to be offset; "
+                  "site altitude not given by the source. Azimuths converted to clockwise from north; "
+                  f"{'sample 0 kept' if kw.get('keep_sample0') else 'sample 0 (known bad) dropped'}."),
+    }
+    scene_path = out / f"{name}.json"
+    scene_path.write_text(json.dumps(scene, indent=2) + "\n", encoding="utf-8")
+    return csv_path, scene_path
