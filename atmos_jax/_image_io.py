@@ -1,0 +1,127 @@
+"""Small OpenImageIO writer: linear float32 EXR and 8-bit sRGB PNG, written atomically.
+
+Each write goes to a temporary file in the destination folder, then
+``os.replace`` moves it into place, so a reader never sees a half-written file
+and an interrupted write leaves the old file intact. Existing files are only
+replaced with ``overwrite=True``.
+
+Example:
+    >>> write_exr("sky.exr", image, {"atmos:params": "{...}"})
+    >>> write_png_srgb("sky.png", image * exposure)
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_exr", "write_png_srgb", "encode_srgb", "auto_exposure", "OutputExistsError"]
+
+
+class OutputExistsError(FileExistsError):
+    """The output file exists and overwriting was not asked for."""
+
+
+def _channel_names(n_channels: int) -> list[str]:
+    if n_channels == 1:
+        return ["Y"]
+    if n_channels == 3:
+        return ["R", "G", "B"]
+    if n_channels == 4:
+        return ["R", "G", "B", "A"]
+    return [f"C{i:03d}" for i in range(n_channels)]
+
+
+def _as_hwc(image) -> np.ndarray:
+    arr = np.asarray(image)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim != 3:
+        raise ValueError(f"image must be (height, width) or (height, width, channels), got shape {arr.shape}")
+    return arr
+
+
+def _write_atomic(path, pixels: np.ndarray, dtype_name: str, attributes: dict | None,
+                  channel_names: list[str] | None, overwrite: bool) -> Path:
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise OutputExistsError(f"{path} exists")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fileformat = {".exr": "openexr", ".png": "png"}.get(path.suffix.lower(), "")
+    buf = oiio.ImageBuf(np.ascontiguousarray(pixels))
+    spec = buf.specmod()
+    if channel_names is not None:
+        spec.channelnames = tuple(channel_names)
+    for name, value in (attributes or {}).items():
+        spec.attribute(str(name), value if isinstance(value, (int, float)) else str(value))
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ok = buf.write(tmp_name, getattr(oiio, dtype_name), fileformat)
+        if not ok:
+            raise OSError(f"could not write {path}: {buf.geterror() or oiio.geterror()}")
+        os.replace(tmp_name, path)
+    finally:
+        if os.path.exists(tmp_name):
+            os.unlink(tmp_name)
+    return path
+
+
+def write_exr(path, image, attributes: dict | None = None, *, overwrite: bool = False,
+              channel_names: list[str] | None = None) -> Path:
+    """Write a linear float32 OpenEXR image with string/number header attributes.
+
+    Args:
+        path: destination ``.exr`` file.
+        image: (height, width[, channels]) linear values (any float dtype).
+        attributes: header attributes, e.g. ``{"atmos:model": "..."}``.
+        overwrite: replace an existing file (else :class:`OutputExistsError`).
+        channel_names: default R,G,B for 3 channels, Y for 1, C000... otherwise.
+
+    Example:
+        >>> write_exr(tmp / "sky.exr", np.ones((4, 4, 3)), {"Software": "atmos-jax"})
+    """
+    pixels = _as_hwc(image).astype(np.float32)
+    names = channel_names or _channel_names(pixels.shape[2])
+    return _write_atomic(path, pixels, "FLOAT", attributes, names, overwrite)
+
+
+def encode_srgb(linear) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) applied to values clipped to [0, 1]."""
+    x = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def auto_exposure(image, valid=None, percentile: float = 99.0, target: float = 0.8) -> float:
+    """Exposure scale mapping the ``percentile`` of the per-pixel channel maximum to ``target``.
+
+    Only finite, positive values (and pixels where ``valid``) count; returns 1.0
+    for an all-dark image.
+    """
+    arr = _as_hwc(image).astype(np.float64)
+    peak = np.max(arr, axis=2)
+    use = np.isfinite(peak) & (peak > 0)
+    if valid is not None:
+        use &= np.asarray(valid, bool)
+    if not use.any():
+        return 1.0
+    level = float(np.percentile(peak[use], percentile))
+    return target / level if level > 0 else 1.0
+
+
+def write_png_srgb(path, linear_image, attributes: dict | None = None, *, overwrite: bool = False) -> Path:
+    """Write linear values (already exposed to about [0, 1]) as an 8-bit sRGB PNG.
+
+    One channel is written grey; three or four as RGB(A); other channel counts
+    are written as the grey mean of the channels.
+    """
+    arr = _as_hwc(linear_image)
+    if arr.shape[2] not in (1, 3, 4):
+        arr = np.mean(arr, axis=2, keepdims=True)
+    encoded = np.round(encode_srgb(arr) * 255.0).astype(np.uint8)
+    return _write_atomic(path, encoded, "UINT8", attributes, None, overwrite)

@@ -1,0 +1,160 @@
+"""Chunked, jit-compiled rendering of sky radiance for a camera or a set of directions.
+
+Pixels are processed in fixed-size chunks with ``jax.lax.map`` so that peak
+memory is set by ``chunk_pixels`` rather than the image size: a 4096 x 2048
+panorama renders in 128 chunks of 65536 pixels. The pixel count is padded to a
+multiple of the chunk size and the result cropped. Directions are computed per
+chunk from pixel indices, so the full direction image is never held.
+
+Both functions are jitted (``equinox.filter_jit``): one compile per camera
+model and image shape, model configuration and chunk size. They are
+differentiable with respect to ``params`` (and the camera's and sun's float
+parameters).
+
+Example:
+    >>> from atmos_jax import Params, Model, sun_direction
+    >>> cam = FisheyeEquidistantCamera(128, 128, 64.0, 64.0, 64.0)
+    >>> image = render(cam, sun_direction(50.0, 135.0), Params.from_turbidity(3.0), Model())
+    >>> image.shape        # (128, 128, model.n_channels)
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+__all__ = ["render", "render_directions"]
+
+DEFAULT_CHUNK_PIXELS = 65536
+
+
+def _sky_radiance():
+    """``atmos_jax._model.sky_radiance``, imported late (the core may load after this module)."""
+    from ._model import sky_radiance
+
+    return sky_radiance
+
+
+def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
+    """(chunk size, number of chunks) covering ``n_pixels`` (chunk never larger than needed)."""
+    if chunk_pixels < 1:
+        raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
+    chunk = min(int(chunk_pixels), max(int(n_pixels), 1))
+    return chunk, -(-max(int(n_pixels), 1) // chunk)
+
+
+def _map_chunks(fn, n_pixels: int, chunk_pixels: int):
+    """Apply ``fn(flat_indices (chunk,)) -> (chunk, C)`` over all pixels; returns (n_pixels, C)."""
+    chunk, n_chunks = _chunk_layout(n_pixels, chunk_pixels)
+    # Padding repeats the last real pixel: its direction and radiance are finite.
+    indices = jnp.minimum(jnp.arange(chunk * n_chunks), max(n_pixels - 1, 0)).reshape(n_chunks, chunk)
+    if n_chunks == 1:
+        out = fn(indices[0])[None]
+    else:
+        out = jax.lax.map(fn, indices)
+    return out.reshape((n_chunks * chunk,) + out.shape[2:])[:n_pixels]
+
+
+@eqx.filter_jit
+def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn):
+    width, height = camera.width, camera.height
+    dtype = jnp.result_type(camera._dtype(), sun_dir)
+
+    def render_chunk(flat_index):
+        rows = (flat_index // width).astype(dtype) + 0.5
+        cols = (flat_index % width).astype(dtype) + 0.5
+        view_dirs = camera.pixel_directions(cols, rows)
+        radiance = radiance_fn(view_dirs, sun_dir, params, model)
+        if mask_invalid:
+            valid = camera.pixel_valid(cols, rows)
+            radiance = jnp.where(valid[:, None], radiance, jnp.zeros_like(radiance))
+        return radiance
+
+    flat = _map_chunks(render_chunk, width * height, chunk_pixels)
+    return flat.reshape((height, width) + flat.shape[1:])
+
+
+def render(
+    camera,
+    sun_dir: Float[Array, "3"],
+    params,
+    model,
+    *,
+    chunk_pixels: int = DEFAULT_CHUNK_PIXELS,
+    mask_invalid: bool = True,
+    radiance_fn=None,
+) -> Float[Array, "height width n_channels"]:
+    """Sky radiance seen by every pixel of ``camera``.
+
+    Args:
+        camera: any camera from ``atmos_jax._camera`` (``PinholeCamera``,
+            ``FisheyeEquidistantCamera``, ``KannalaBrandtCamera``,
+            ``EquirectangularCamera``).
+        sun_dir: (3,) unit world vector toward the sun (``atmos_jax.sun_direction``).
+        params: the ``Params`` pytree (differentiable).
+        model: the static ``Model`` configuration (hashable; ``model.n_channels``).
+        chunk_pixels: pixels per ``lax.map`` step; bounds peak memory.
+        mask_invalid: zero pixels the camera does not see (outside a fisheye's
+            image circle). Below-horizon pixels are left to ``sky_radiance``.
+        radiance_fn: stand-in for ``atmos_jax._model.sky_radiance`` with the same
+            signature ``(view_dirs, sun_dir, params, model) -> (..., n_channels)``
+            (tests, custom models); default the package's.
+
+    Returns:
+        (height, width, n_channels) radiance in the units of ``sky_radiance``.
+
+    Example:
+        >>> cam = EquirectangularCamera(4096, 2048)
+        >>> pano = render(cam, sun_direction(60.0, 200.0), params, model)   # (2048, 4096, C)
+    """
+    fn = _sky_radiance() if radiance_fn is None else radiance_fn
+    sun_dir = jnp.asarray(sun_dir)
+    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), fn)
+
+
+@eqx.filter_jit
+def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radiance_fn):
+    batch_shape = view_dirs.shape[:-1]
+    flat_dirs = view_dirs.reshape(-1, 3)
+    n = flat_dirs.shape[0]
+    if n == 0:
+        probe = radiance_fn(jnp.zeros((1, 3), view_dirs.dtype).at[:, 2].set(1.0), sun_dir, params, model)
+        return jnp.zeros(batch_shape + probe.shape[1:], probe.dtype)
+
+    def chunk_fn(flat_index):
+        return radiance_fn(flat_dirs[flat_index], sun_dir, params, model)
+
+    flat = _map_chunks(chunk_fn, n, chunk_pixels)
+    return flat.reshape(batch_shape + flat.shape[1:])
+
+
+def render_directions(
+    view_dirs: Float[Array, "*batch 3"],
+    sun_dir: Float[Array, "3"],
+    params,
+    model,
+    *,
+    chunk_pixels: int = DEFAULT_CHUNK_PIXELS,
+    radiance_fn=None,
+) -> Float[Array, "*batch n_channels"]:
+    """Sky radiance for arbitrary view directions, chunked like :func:`render`.
+
+    Args:
+        view_dirs: (..., 3) unit world vectors (x east, y north, z up).
+        sun_dir: (3,) unit world vector toward the sun.
+        params, model, chunk_pixels, radiance_fn: as in :func:`render`.
+
+    Returns:
+        (..., n_channels) radiance.
+
+    Example:
+        >>> dirs = jnp.array([[0.0, 0.0, 1.0], [0.0, 0.8, 0.6]])
+        >>> render_directions(dirs, sun_direction(30.0, 90.0), params, model).shape   # (2, C)
+    """
+    fn = _sky_radiance() if radiance_fn is None else radiance_fn
+    view_dirs = jnp.asarray(view_dirs)
+    if view_dirs.shape[-1:] != (3,):
+        raise ValueError(f"view_dirs must have shape (..., 3), got {view_dirs.shape}")
+    return _render_directions_jit(view_dirs, jnp.asarray(sun_dir), params, model, int(chunk_pixels), fn)

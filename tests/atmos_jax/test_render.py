@@ -1,0 +1,106 @@
+"""Chunked rendering: chunked == unchunked, gradients, a large panorama, the real model."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from atmos_jax._camera import EquirectangularCamera, FisheyeEquidistantCamera, PinholeCamera
+from atmos_jax._render import render, render_directions
+
+
+class StandInParams(eqx.Module):
+    c: jax.Array
+    g: jax.Array
+
+
+class StandInModel(eqx.Module):
+    n_channels: int = eqx.field(static=True, default=3)
+
+
+def stand_in_sky(view_dirs, sun_dir, params, model):
+    """A cheap smooth 'sky': Rayleigh-like phase times a zenith gradient, 0 below the horizon."""
+    cos_t = view_dirs @ sun_dir
+    up = jnp.maximum(view_dirs[..., 2], 0.0)
+    base = params.c * (1.0 + cos_t**2) * (0.2 + up) + params.g * cos_t
+    scale = jnp.arange(1, model.n_channels + 1, dtype=view_dirs.dtype)
+    return jnp.where(view_dirs[..., 2:3] > 0, base[..., None] * scale, 0.0)
+
+
+PARAMS = StandInParams(c=jnp.asarray(1.5), g=jnp.asarray(0.3))
+MODEL = StandInModel()
+SUN = jnp.array([0.5, -0.5, np.sqrt(0.5)])
+
+
+def test_chunked_equals_unchunked_and_direct():
+    cam = PinholeCamera(23, 17, 70.0, yaw_deg=135.0, pitch_deg=30.0)
+    whole = render(cam, SUN, PARAMS, MODEL, chunk_pixels=10_000, radiance_fn=stand_in_sky)
+    chunked = render(cam, SUN, PARAMS, MODEL, chunk_pixels=50, radiance_fn=stand_in_sky)  # 391 px: padded
+    direct = stand_in_sky(cam.directions(), SUN, PARAMS, MODEL)
+    assert whole.shape == (17, 23, 3)
+    np.testing.assert_allclose(chunked, whole, rtol=1e-13)
+    np.testing.assert_allclose(whole, direct, rtol=1e-12)
+    flat = render_directions(cam.directions().reshape(-1, 3), SUN, PARAMS, MODEL, chunk_pixels=37,
+                             radiance_fn=stand_in_sky)
+    np.testing.assert_allclose(flat.reshape(whole.shape), whole, rtol=1e-13)
+    batched = render_directions(cam.directions(), SUN, PARAMS, MODEL, chunk_pixels=64, radiance_fn=stand_in_sky)
+    assert batched.shape == whole.shape
+
+
+def test_one_pixel_camera_and_invalid_mask():
+    one = PinholeCamera(1, 1, 5.0, yaw_deg=0.0, pitch_deg=45.0)
+    image = render(one, SUN, PARAMS, MODEL, radiance_fn=stand_in_sky)
+    assert image.shape == (1, 1, 3) and np.isfinite(np.asarray(image)).all()
+    fish = FisheyeEquidistantCamera(20, 20, 10.0, 10.0, 9.0, fov_deg=220.0)
+    image = np.asarray(render(fish, SUN, PARAMS, MODEL, chunk_pixels=64, radiance_fn=stand_in_sky))
+    mask = np.asarray(fish.valid_mask())
+    assert (image[~mask] == 0).all() and (image[mask[..., None].repeat(3, -1)] != 0).any()
+
+
+def test_render_is_differentiable_wrt_params():
+    cam = FisheyeEquidistantCamera(12, 12, 6.0, 6.0, 6.0)
+
+    def loss(params):
+        return jnp.sum(render(cam, SUN, params, MODEL, chunk_pixels=40, radiance_fn=stand_in_sky) ** 2)
+
+    grads = jax.grad(loss)(PARAMS)
+    eps = 1e-6
+    numeric = (loss(eqx.tree_at(lambda p: p.c, PARAMS, PARAMS.c + eps))
+               - loss(eqx.tree_at(lambda p: p.c, PARAMS, PARAMS.c - eps))) / (2 * eps)
+    np.testing.assert_allclose(grads.c, numeric, rtol=1e-6)
+    assert np.isfinite(float(grads.g))
+
+
+def test_large_panorama_renders_in_float32():
+    cam = EquirectangularCamera(4096, 2048, yaw_deg=np.float32(0.0))
+    params = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), PARAMS)
+    image = render(cam, SUN.astype(jnp.float32), params, StandInModel(n_channels=1), chunk_pixels=1 << 18,
+                   radiance_fn=stand_in_sky)
+    assert image.shape == (2048, 4096, 1) and image.dtype == jnp.float32
+    assert bool(jnp.all(jnp.isfinite(image)))
+    assert float(image[-1].max()) == 0.0 and float(image[0].min()) > 0.0   # below / above the horizon
+
+
+def test_bad_arguments():
+    cam = PinholeCamera(4, 4, 30.0)
+    with pytest.raises(ValueError, match="chunk_pixels"):
+        render(cam, SUN, PARAMS, MODEL, chunk_pixels=0, radiance_fn=stand_in_sky)
+    with pytest.raises(ValueError, match="view_dirs"):
+        render_directions(jnp.zeros((4, 2)), SUN, PARAMS, MODEL, radiance_fn=stand_in_sky)
+
+
+def test_real_model_small_render():
+    model_module = pytest.importorskip("atmos_jax._model")
+    from atmos_jax import Params, sun_direction
+
+    model = model_module.Model(geometry="plane-parallel", nodes=4)
+    cam = FisheyeEquidistantCamera(16, 16, 8.0, 8.0, 8.0)
+    sun = sun_direction(50.0, 135.0)
+    image = render(cam, sun, Params.from_turbidity(3.0), model, chunk_pixels=100)
+    assert image.shape == (16, 16, model.n_channels)
+    values = np.asarray(image)[np.asarray(cam.valid_mask())]
+    assert np.isfinite(values).all() and (values >= 0).all() and values.max() > 0
+    direct = model_module.sky_radiance(cam.directions(), sun, Params.from_turbidity(3.0), model)
+    inside = np.asarray(cam.valid_mask())
+    np.testing.assert_allclose(np.asarray(image)[inside], np.asarray(direct)[inside], rtol=1e-10, atol=1e-14)
