@@ -1,0 +1,95 @@
+"""Guarded elementary functions: finite values *and* gradients at domain edges.
+
+Each function uses the double-``where`` trick: the unsafe branch is fed a safe
+dummy argument wherever it is not selected, so neither its value nor its
+derivative can produce ``inf`` or ``NaN`` that would leak through the gradient.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+__all__ = [
+    "safe_sqrt",
+    "safe_div",
+    "safe_log",
+    "safe_arccos",
+    "safe_pow",
+    "one_minus_exp_over_x",
+    "tiny_for",
+]
+
+
+def tiny_for(x: ArrayLike) -> float:
+    """A small positive number suited to the dtype of ``x`` (about 1e3 ulps of 1)."""
+    return float(jnp.finfo(jnp.result_type(x, float)).eps) * 1e3
+
+
+def safe_sqrt(x: Float[ArrayLike, "..."], eps: float = 0.0) -> Float[Array, "..."]:
+    """``sqrt(max(x, eps))`` with a finite gradient at and below ``eps``.
+
+    Example:
+        >>> float(safe_sqrt(-1.0))
+        0.0
+    """
+    x = jnp.asarray(x)
+    ok = x > eps
+    xs = jnp.where(ok, x, 1.0)
+    return jnp.where(ok, jnp.sqrt(xs), jnp.sqrt(jnp.maximum(eps, 0.0)) * jnp.ones_like(x))
+
+
+def safe_div(num: Float[ArrayLike, "..."], den: Float[ArrayLike, "..."], fallback: float = 0.0) -> Float[Array, "..."]:
+    """``num / den`` where ``den != 0``, ``fallback`` elsewhere; gradients finite."""
+    den = jnp.asarray(den)
+    ok = den != 0
+    ds = jnp.where(ok, den, 1.0)
+    return jnp.where(ok, num / ds, fallback)
+
+
+def safe_log(x: Float[ArrayLike, "..."], floor: float | None = None) -> Float[Array, "..."]:
+    """``log(max(x, floor))`` with a finite gradient; ``floor`` defaults to the dtype's tiny."""
+    x = jnp.asarray(x)
+    f = tiny_for(x) if floor is None else floor
+    ok = x > f
+    xs = jnp.where(ok, x, 1.0)
+    return jnp.where(ok, jnp.log(xs), jnp.log(f) * jnp.ones_like(x))
+
+
+def safe_arccos(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``arccos(clip(x, -1, 1))`` whose derivative stays finite at |x| = 1.
+
+    Near the ends the derivative ``-1/sqrt(1-x^2)`` is replaced by the value of
+    the clipped branch (zero slope), which is the limit a caller can use.
+    """
+    x = jnp.asarray(x)
+    lim = 1.0 - tiny_for(x)
+    inside = jnp.abs(x) < lim
+    xs = jnp.where(inside, x, 0.0)
+    return jnp.where(inside, jnp.arccos(xs), jnp.arccos(jnp.clip(jax.lax.stop_gradient(x), -1.0, 1.0)))
+
+
+def safe_pow(base: Float[ArrayLike, "..."], exponent: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``base ** exponent`` for ``base > 0`` computed as ``exp(exponent * log(base))``; 0 for base <= 0."""
+    base = jnp.asarray(base)
+    ok = base > 0
+    bs = jnp.where(ok, base, 1.0)
+    return jnp.where(ok, jnp.exp(exponent * jnp.log(bs)), 0.0)
+
+
+def one_minus_exp_over_x(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``(1 - exp(-x)) / x``, stable for x -> 0 (series ``1 - x/2 + x^2/6 - x^3/24``).
+
+    Uses ``-expm1(-x) / x`` away from zero and the Taylor series near it, with the
+    double-where trick so the gradient is finite at x = 0.
+
+    Example:
+        >>> float(one_minus_exp_over_x(0.0))
+        1.0
+    """
+    x = jnp.asarray(x)
+    small = jnp.abs(x) < 1e-3
+    xs = jnp.where(small, 1.0, x)
+    series = 1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0
+    return jnp.where(small, series, -jnp.expm1(-xs) / xs)

@@ -1,0 +1,140 @@
+"""The ``Params`` pytree and the derived, unit-independent quantities.
+
+Derived outputs (aerosol optical depth, Angstrom exponent, turbidity, Rayleigh
+optical depth) do not depend on the unit convention chosen for ``c``, so they
+are what users should compare with photometer retrievals.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ._coefficients import (
+    concentration_from_turbidity,
+    mie_coefficient,
+    rayleigh_sea_level_coefficient,
+    turbidity_from_concentration,
+)
+from ._constants import (
+    AEROSOL_SCALE_HEIGHT_M,
+    PHYSICAL,
+    RAYLEIGH_SCALE_HEIGHT_M,
+    RayleighConstants,
+)
+
+__all__ = [
+    "Params",
+    "PARAMETER_NAMES",
+    "aerosol_optical_depth",
+    "angstrom_exponent",
+    "turbidity",
+    "rayleigh_optical_depth",
+]
+
+#: Parameters a fit may free, in canonical order.
+PARAMETER_NAMES = ("c", "v", "K", "p_n", "g")
+
+
+def _f(x) -> Array:
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+class Params(eqx.Module):
+    """Atmosphere parameters (a pytree of scalars; differentiate with respect to any).
+
+    Attributes:
+        c: aerosol concentration factor of eq. (12), seed / Preetham convention
+            (6e-17 ... 25e-17 for turbidity 1.9 ... 4.8; see ``mie_coefficient``).
+        v: Junge exponent (Angstrom exponent ``v - 2``), 2 ... 5.
+        K: Mie factor K at 550 nm; K(lambda) follows Preetham's v = 4 curve.
+        p_n: Rayleigh depolarization factor (0.0279 physical, 0.035 seed).
+        g: Henyey-Greenstein asymmetry of the aerosol phase function, (-1, 1).
+        rayleigh_scale_height: m (8000).
+        aerosol_scale_height: m (1200).
+        aerosol_ssa: aerosol single-scattering albedo (1 = no absorption).
+        ground_albedo: Lambertian ground albedo (used by multiple scattering).
+        ozone_du: total ozone column in Dobson units (used when ozone is on).
+
+    Example:
+        >>> p = Params.from_turbidity(3.0)
+        >>> round(float(turbidity(p)), 6)
+        3.0
+    """
+
+    c: Float[Array, ""] = eqx.field(converter=_f, default=(0.6544 * 3.0 - 0.6510) * 1e-16)
+    v: Float[Array, ""] = eqx.field(converter=_f, default=4.0)
+    K: Float[Array, ""] = eqx.field(converter=_f, default=0.6777)
+    p_n: Float[Array, ""] = eqx.field(converter=_f, default=PHYSICAL.p_n)
+    g: Float[Array, ""] = eqx.field(converter=_f, default=0.76)
+    rayleigh_scale_height: Float[Array, ""] = eqx.field(converter=_f, default=RAYLEIGH_SCALE_HEIGHT_M)
+    aerosol_scale_height: Float[Array, ""] = eqx.field(converter=_f, default=AEROSOL_SCALE_HEIGHT_M)
+    aerosol_ssa: Float[Array, ""] = eqx.field(converter=_f, default=1.0)
+    ground_albedo: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
+    ozone_du: Float[Array, ""] = eqx.field(converter=_f, default=300.0)
+
+    @classmethod
+    def from_turbidity(cls, turbidity: float, **kwargs) -> "Params":
+        """Parameters with ``c`` set from Preetham's turbidity (other fields as given)."""
+        return cls(c=concentration_from_turbidity(turbidity), **kwargs)
+
+    @classmethod
+    def seed(cls, turbidity: float = 3.0, **kwargs) -> "Params":
+        """The seed's defaults: p_n = 0.035 (use with ``Model(rayleigh="seed")``)."""
+        kwargs.setdefault("p_n", 0.035)
+        return cls(c=concentration_from_turbidity(turbidity), **kwargs)
+
+    def replace(self, **changes) -> "Params":
+        """A copy with the named fields replaced."""
+        new = self
+        for name, value in changes.items():
+            new = eqx.tree_at(lambda p, n=name: getattr(p, n), new, _f(value))
+        return new
+
+    def astype(self, dtype) -> "Params":
+        """The same parameters in another float dtype (float32 rendering, float64 fitting)."""
+        import jax
+
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
+
+
+def aerosol_optical_depth(params: Params, wavelength: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """Vertical aerosol optical depth (dimensionless): ``beta_M(lambda) * H_M / ssa``.
+
+    The extinction column of eq. (12)'s sea-level coefficient with an
+    exponential (or equal-column constant) profile of scale height ``H_M``.
+    ``wavelength`` in m.
+
+    Example:
+        >>> round(float(aerosol_optical_depth(Params.from_turbidity(2.0), 550e-9)), 3)
+        0.095
+    """
+    beta = mie_coefficient(wavelength, params.c, params.v, params.K)
+    return beta * params.aerosol_scale_height / params.aerosol_ssa
+
+
+def angstrom_exponent(params: Params) -> Float[Array, ""]:
+    """Nominal Angstrom exponent ``alpha = v - 2`` of the Junge distribution (dimensionless).
+
+    (K(lambda) adds a small wavelength dependence; the 440/870 nm ratio of
+    :func:`aerosol_optical_depth` gives the photometer-style value.)
+    """
+    return params.v - 2.0
+
+
+def turbidity(params: Params) -> Float[Array, ""]:
+    """Preetham turbidity from ``c``: ``T = (c 1e16 + 0.6510) / 0.6544`` (dimensionless)."""
+    return turbidity_from_concentration(params.c)
+
+
+def rayleigh_optical_depth(
+    params: Params, wavelength: Float[ArrayLike, "..."], constants: RayleighConstants = PHYSICAL
+) -> Float[Array, "..."]:
+    """Vertical Rayleigh optical depth (dimensionless) for a constant set.
+
+    ``PHYSICAL`` gives Bodhaine et al. (1999): 0.0969 at 550 nm for p_n = 0.0279
+    (their fit: 0.0971). ``SEED`` gives ``beta_R H_R`` = 0.108 at 550 nm.
+    """
+    h = params.rayleigh_scale_height
+    return rayleigh_sea_level_coefficient(wavelength, params.p_n, h, constants) * h
