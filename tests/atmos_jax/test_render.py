@@ -94,13 +94,13 @@ def test_real_model_small_render():
     model_module = pytest.importorskip("atmos_jax._model")
     from atmos_jax import Params, sun_direction
 
-    model = model_module.Model(geometry="plane-parallel", nodes=4)
+    model = model_module.Model(geometry="plane-parallel", nodes=2)
     cam = FisheyeEquidistantCamera(16, 16, 8.0, 8.0, 8.0)
     sun = sun_direction(50.0, 135.0)
     image = render(cam, sun, Params.from_turbidity(3.0), model, chunk_pixels=100)
     assert image.shape == (16, 16, model.n_channels)
     values = np.asarray(image)[np.asarray(cam.valid_mask())]
     assert np.isfinite(values).all() and (values >= 0).all() and values.max() > 0
-    direct = model_module.sky_radiance(cam.directions(), sun, Params.from_turbidity(3.0), model)
+    direct = jax.jit(model_module.sky_radiance, static_argnums=3)(cam.directions(), sun, Params.from_turbidity(3.0), model)
     inside = np.asarray(cam.valid_mask())
     np.testing.assert_allclose(np.asarray(image)[inside], np.asarray(direct)[inside], rtol=1e-10, atol=1e-14)
