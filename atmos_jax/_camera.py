@@ -114,9 +114,7 @@ def _rotation_jit(yaw_deg, pitch_deg, roll_deg):
 
 
 def _rotation_or_default(rotation, default_fn) -> Float[Array, "3 3"]:
-    if rotation is None:
-        return default_fn()
-    rot = _float_array(rotation)
+    rot = default_fn() if rotation is None else _float_array(rotation)
     if rot.shape != (3, 3):
         raise ValueError(f"rotation must be a 3x3 matrix, got shape {rot.shape}")
     return rot
@@ -124,9 +122,8 @@ def _rotation_or_default(rotation, default_fn) -> Float[Array, "3 3"]:
 
 def _pixel_grid(width: int, height: int, dtype) -> tuple[Float[Array, "h w"], Float[Array, "h w"]]:
     """Pixel-centre coordinates (cols, rows), each (height, width)."""
-    cols = jnp.arange(width, dtype=dtype) + 0.5
-    rows = jnp.arange(height, dtype=dtype) + 0.5
-    return jnp.broadcast_to(cols[None, :], (height, width)), jnp.broadcast_to(rows[:, None], (height, width))
+    cols, rows = jnp.meshgrid(jnp.arange(width, dtype=dtype) + 0.5, jnp.arange(height, dtype=dtype) + 0.5)
+    return cols, rows
 
 
 def _in_image(cols, rows, width: int, height: int) -> Bool[Array, "..."]:
@@ -138,6 +135,7 @@ class _Camera(eqx.Module):
 
     width: int = eqx.field(static=True)
     height: int = eqx.field(static=True)
+    _sees_every_pixel = True  # class constant: False where valid_mask must be computed
 
     def _dtype(self):
         """The camera's float dtype: that of its array fields."""
@@ -169,6 +167,8 @@ class _Camera(eqx.Module):
 
     def valid_mask(self) -> Bool[Array, "height width"]:
         """True for pixel centres that see the scene (all True for pinhole and panorama)."""
+        if self._sees_every_pixel:
+            return jnp.ones((self.height, self.width), bool)
         return self.pixel_valid(*_pixel_grid(self.width, self.height, self._dtype()))
 
     def project(
@@ -204,10 +204,7 @@ def _project_jit(camera, world_dirs):
 
 
 class PinholeCamera(_Camera):
-    """Rectilinear (pinhole) camera.
-
-    Fields: ``width``, ``height`` (pixels, static); ``focal_px`` (pixels);
-    ``cx``, ``cy`` (principal point, pixels); ``rotation`` (world -> camera).
+    """Rectilinear (pinhole) camera; fields ``focal_px``, ``cx``, ``cy`` (pixels) and ``rotation``.
 
     Args:
         width, height: image size in pixels.
@@ -299,6 +296,7 @@ class KannalaBrandtCamera(_Camera):
     theta_max: Float[Array, ""]
     rotation: Float[Array, "3 3"]
     newton_steps: int = eqx.field(static=True)
+    _sees_every_pixel = False
 
     def __init__(self, width, height, fx, fy, cx, cy, k=(0.0, 0.0, 0.0, 0.0), *,
                  yaw_deg=180.0, pitch_deg=90.0, roll_deg=0.0, rotation=None, theta_max_deg=180.0,
@@ -306,11 +304,9 @@ class KannalaBrandtCamera(_Camera):
         self.width = int(width)
         self.height = int(height)
         self.newton_steps = int(newton_steps)
-        self.fx, self.fy, self.cx, self.cy = (_float_array(v) for v in (fx, fy, cx, cy))
-        k = _float_array(k)
-        if k.shape != (4,):
-            raise ValueError(f"k must hold 4 coefficients (k1, k2, k3, k4), got shape {k.shape}")
-        self.k = k
+        self.fx, self.fy, self.cx, self.cy, self.k = (_float_array(v) for v in (fx, fy, cx, cy, k))
+        if self.k.shape != (4,):
+            raise ValueError(f"k must hold 4 coefficients (k1, k2, k3, k4), got shape {self.k.shape}")
         self.theta_max = jnp.deg2rad(_float_array(theta_max_deg))
         self.rotation = _rotation_or_default(
             rotation, lambda: rotation_from_yaw_pitch_roll(yaw_deg, pitch_deg, roll_deg))

@@ -97,20 +97,42 @@ def encode_srgb(linear) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
+_LUT_SIZE = 1 << 16
+
+
+def _quantize16(linear) -> np.ndarray:
+    """Linear values in [0, 1] (clipped; NaN -> 0) as 16-bit indices into the sRGB table."""
+    x = np.nan_to_num(np.asarray(linear, np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(x, 0.0, 1.0, out=x)
+    x *= _LUT_SIZE - 1
+    x += 0.5
+    return x.astype(np.uint16)
+
+
+def _srgb8_lut() -> np.ndarray:
+    """8-bit sRGB codes for 65536 evenly spaced linear values (fine enough below the 8-bit step)."""
+    global _SRGB8_LUT
+    if _SRGB8_LUT is None:
+        _SRGB8_LUT = np.round(encode_srgb(np.linspace(0.0, 1.0, _LUT_SIZE)) * 255.0).astype(np.uint8)
+    return _SRGB8_LUT
+
+
+_SRGB8_LUT = None
+
+
 def auto_exposure(image, valid=None, percentile: float = 99.0, target: float = 0.8) -> float:
     """Exposure scale mapping the ``percentile`` of the per-pixel channel maximum to ``target``.
 
     Only finite, positive values (and pixels where ``valid``) count; returns 1.0
     for an all-dark image.
     """
-    arr = _as_hwc(image).astype(np.float64)
-    peak = np.max(arr, axis=2)
+    peak = np.max(_as_hwc(image), axis=2)
     use = np.isfinite(peak) & (peak > 0)
     if valid is not None:
         use &= np.asarray(valid, bool)
     if not use.any():
         return 1.0
-    level = float(np.percentile(peak[use], percentile))
+    level = float(np.percentile(peak[use].astype(np.float64), percentile))
     return target / level if level > 0 else 1.0
 
 
@@ -123,5 +145,5 @@ def write_png_srgb(path, linear_image, attributes: dict | None = None, *, overwr
     arr = _as_hwc(linear_image)
     if arr.shape[2] not in (1, 3, 4):
         arr = np.mean(arr, axis=2, keepdims=True)
-    encoded = np.round(encode_srgb(arr) * 255.0).astype(np.uint8)
+    encoded = _srgb8_lut()[_quantize16(arr)]
     return _write_atomic(path, encoded, "UINT8", attributes, None, overwrite)

@@ -99,3 +99,15 @@ def test_demo(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "sky.exr" in printed and "sky.png" in printed and " s" in printed
     assert json.loads((tmp_path / "render.json").read_text())["camera"]["width"] == 256
+
+
+def test_image_writers_atomic_and_srgb(tmp_path):
+    from atmos_jax._image_io import OutputExistsError, encode_srgb, write_exr, write_png_srgb
+
+    np.testing.assert_allclose(encode_srgb([0.0, 0.0031308, 0.18, 1.0, 2.0]),
+                               [0.0, 0.0404484, 0.4613561, 1.0, 1.0], atol=1e-6)
+    path = write_exr(tmp_path / "a.exr", np.ones((2, 3, 3)), {"atmos:test": "x"})
+    with pytest.raises(OutputExistsError):
+        write_exr(path, np.zeros((2, 3, 3)))
+    write_png_srgb(tmp_path / "a.png", np.full((2, 3, 5), 0.5))     # 5 channels -> grey
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "a.png"]

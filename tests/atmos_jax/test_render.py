@@ -104,3 +104,19 @@ def test_real_model_small_render():
     direct = jax.jit(model_module.sky_radiance, static_argnums=3)(cam.directions(), sun, Params.from_turbidity(3.0), model)
     inside = np.asarray(cam.valid_mask())
     np.testing.assert_allclose(np.asarray(image)[inside], np.asarray(direct)[inside], rtol=1e-10, atol=1e-14)
+
+
+def test_real_model_gradient_through_render():
+    model_module = pytest.importorskip("atmos_jax._model")
+    from atmos_jax import Params, sun_direction
+
+    model = model_module.Model(geometry="plane-parallel", nodes=2)
+    cam = PinholeCamera(4, 3, 60.0, yaw_deg=300.0, pitch_deg=20.0)
+    sun = sun_direction(50.0, 135.0)
+
+    def total(params):
+        return jnp.sum(render(cam, sun, params, model, chunk_pixels=5))
+
+    grads = jax.grad(total)(Params.from_turbidity(3.0))
+    values = [float(x) for x in jax.tree_util.tree_leaves(grads)]
+    assert all(np.isfinite(values)) and grads.c != 0 and grads.g != 0
