@@ -105,7 +105,7 @@ def test_image_writers_atomic_and_srgb(tmp_path):
     from atmos_jax._image_io import OutputExistsError, encode_srgb, write_exr, write_png_srgb
 
     np.testing.assert_allclose(encode_srgb([0.0, 0.0031308, 0.18, 1.0, 2.0]),
-                               [0.0, 0.0404484, 0.4613561, 1.0, 1.0], atol=1e-6)
+                               [0.0, 0.0404499, 0.4613561, 1.0, 1.0], atol=1e-6)
     path = write_exr(tmp_path / "a.exr", np.ones((2, 3, 3)), {"atmos:test": "x"})
     with pytest.raises(OutputExistsError):
         write_exr(path, np.zeros((2, 3, 3)))
