@@ -156,9 +156,8 @@ def _sun_angles(args, scene: dict) -> tuple[float, float]:
     if args.sun_zenith is None and zenith is None and "time" in sun:
         raise UsageError("atmos-render does not compute sun positions from time and place",
                          "give --sun-zenith and --sun-azimuth (or sun.zenith_deg / sun.azimuth_deg)")
-    zenith = 50.0 if args.sun_zenith is None and zenith is None else (args.sun_zenith if args.sun_zenith is not None else zenith)
-    azimuth = 135.0 if args.sun_azimuth is None and azimuth is None else (
-        args.sun_azimuth if args.sun_azimuth is not None else azimuth)
+    zenith = next(v for v in (args.sun_zenith, zenith, DEMO["sun"]["zenith_deg"]) if v is not None)
+    azimuth = next(v for v in (args.sun_azimuth, azimuth, DEMO["sun"]["azimuth_deg"]) if v is not None)
     for name, value in (("zenith", zenith), ("azimuth", azimuth)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
             raise UsageError(f"sun {name} must be a number, got {value!r}", f"give --sun-{name} DEG")
