@@ -1,0 +1,220 @@
+"""Uncertainties and plain-language diagnostics at a least-squares optimum.
+
+Covariance: Gauss-Newton ``(J^T J)^-1`` of the whitened (robust-transformed,
+exposure-profiled) residuals, with J taken with respect to the physical
+parameters in well-scaled units (c in 1e-17). When the noise level is not
+calibrated (photos, spectra without a sigma column) it is multiplied by the
+reduced chi-square ``2 cost / (M - n)``; ``covariance_scaled`` says which.
+Profiling the exposure in closed form makes J the variable-projection
+Jacobian, whose ``(J^T J)^-1`` equals the marginal block of the joint
+(parameters + exposure) Gauss-Newton covariance.
+
+Derived quantities (delta method through ``jax.jacfwd``): Angstrom exponent
+``v - 2``, the photometer-style 440/870 nm Angstrom exponent, AOD at 440, 550
+and 870 nm, Preetham turbidity and the Rayleigh optical depth at 550 nm.
+
+Example:
+    >>> d = diagnose(args, theta, cost=12.0)     # doctest: +SKIP
+    >>> d.std, d.warnings                        # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._least_squares import FitArgs, predicted_radiance, robust_transform
+from ._parameters import C_UNIT
+
+__all__ = ["Diagnostics", "diagnose", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES"]
+
+AOD_WAVELENGTHS_NM = (440, 550, 870)
+DERIVED_NAMES = ("angstrom_exponent", "angstrom_exponent_440_870", "aod_440", "aod_550", "aod_870",
+                 "turbidity", "rayleigh_optical_depth_550nm")
+CONDITION_LIMIT = 1e6
+CORRELATION_LIMIT = 0.95
+
+
+@dataclasses.dataclass
+class Diagnostics:
+    """Uncertainty summary of one fit (physical units; c in its physical units).
+
+    values, std: {name: float} of the free parameters; covariance, correlation
+    (n, n) of the physical parameters; coordinate_correlation (n, n) of the solver coordinates
+    (log AOD550 for c); singular_values of the weighted Jacobian w.r.t. those coordinates;
+    condition_number; reduced_chi2; dof; covariance_scaled (bool); exposure
+    (per channel) and exposure_std; derived {name: (value, std)}; warnings;
+    fitted (N, C) model values with the exposure applied (data units).
+    """
+
+    names: tuple
+    values: dict
+    std: dict
+    covariance: np.ndarray
+    correlation: np.ndarray
+    singular_values: np.ndarray
+    condition_number: float
+    reduced_chi2: float
+    dof: int
+    covariance_scaled: bool
+    exposure: np.ndarray
+    exposure_std: np.ndarray | None
+    derived: dict
+    warnings: list
+    fitted: np.ndarray | None = None
+    coordinate_correlation: np.ndarray | None = None
+
+
+def _full_values(values_free: jnp.ndarray, args: FitArgs) -> dict:
+    vals = args.fixed_dict()
+    for i, n in enumerate(args.free.names):
+        vals[n] = values_free[i] * (C_UNIT if n == "c" else 1.0)
+    return vals
+
+
+def coordinate_name(name: str) -> str:
+    """The solver coordinate of a parameter (``log AOD550`` stands for c)."""
+    return "log AOD(550) (i.e. c)" if name == "c" else name
+
+
+def derived_quantities(values: dict, base_params=None) -> jnp.ndarray:
+    """Vector of ``DERIVED_NAMES`` for physical {c, v, K, p_n, g} (others from ``base_params``)."""
+    import atmos_jax
+
+    p = (base_params or atmos_jax.Params()).replace(**values)
+    aod = [atmos_jax.aerosol_optical_depth(p, w * 1e-9) for w in AOD_WAVELENGTHS_NM]
+    alpha_photometer = jnp.log(aod[0] / aod[2]) / jnp.log(870.0 / 440.0)
+    return jnp.stack([atmos_jax.angstrom_exponent(p), alpha_photometer, *aod, atmos_jax.turbidity(p),
+                      atmos_jax.rayleigh_optical_depth(p, 550e-9)])
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(sd, sd)
+    return np.where(np.isfinite(corr), corr, 0.0)
+
+
+def _linearize_impl(theta, args: FitArgs):
+    """Model values (N, C) and their derivatives (n, N, C) w.r.t. theta, in one forward pass."""
+    f = lambda t: predicted_radiance(t, args)  # noqa: E731
+    eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
+    return jax.vmap(lambda e: jax.jvp(f, (theta,), (e,)), out_axes=(None, 0))(eye)
+
+
+_linearize = eqx.filter_jit(_linearize_impl)
+_robust_slope = eqx.filter_jit(lambda r, kind, k: jax.vmap(jax.grad(lambda x: robust_transform(x, kind, k)))(r))
+
+
+def _residual_jacobians(theta, args: FitArgs):
+    """(r (M,), J_profiled (M, n), J_joint (M, n+1) with a log-exposure column or None, exposure (C,))."""
+    obs = args.obs
+    m, dm = (np.asarray(x) for x in _linearize(theta, args))
+    y, sig, wt = (np.asarray(x) for x in (obs.observed, obs.sigma, obs.weight))
+    w = wt / sig ** 2
+    n = dm.shape[0]
+    if obs.exposure == "fixed":
+        e, de = np.ones(m.shape[1]), np.zeros((n, m.shape[1]))
+    else:
+        axis = None if obs.exposure == "global" else 0
+        s = np.maximum(np.sum(w * m * m, axis=axis), 1e-300)
+        e = np.sum(w * y * m, axis=axis) / s
+        de = np.stack([(np.sum(w * y * dm[k], axis=axis) - 2 * e * np.sum(w * m * dm[k], axis=axis)) / s
+                       for k in range(n)])
+        e = np.broadcast_to(e, (m.shape[1],)).copy()
+        de = np.broadcast_to(de.reshape(n, -1), (n, m.shape[1])).copy()
+    a = np.sqrt(wt) / sig
+    r = (a * (y - e[None, :] * m)).reshape(-1)
+    jac = np.stack([(-a * (de[k][None, :] * m + e[None, :] * dm[k])).reshape(-1) for k in range(n)], axis=1)
+    joint = None
+    if obs.exposure == "global":
+        cols = [(-a * e[None, :] * dm[k]).reshape(-1) for k in range(n)] + [(-a * e[None, :] * m).reshape(-1)]
+        joint = np.stack(cols, axis=1)
+    if obs.robust != "none":
+        slope = np.asarray(_robust_slope(jnp.asarray(r), obs.robust, obs.robust_scale))
+        jac = jac * slope[:, None]
+        joint = None if joint is None else joint * slope[:, None]
+    return r, jac, joint, e, e[None, :] * m
+
+
+def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = False,
+             status: str = "converged") -> Diagnostics:
+    """Covariance, correlation, singular values, derived values and warnings at ``theta``."""
+    free = args.free
+    theta = jnp.asarray(theta)
+    names = free.names
+    n = len(names)
+    fixed = args.fixed_dict()
+    _, j_theta, joint, exposure, fitted = _residual_jacobians(theta, args)
+    dvals = np.asarray(jax.jacfwd(lambda t: free.value_vector(t, fixed))(theta))  # d(value)/d(theta)
+    vals_scaled = np.asarray(free.value_vector(theta, fixed))
+    # the solver's box coordinates u (log AOD550 for c, the value itself otherwise): well conditioned
+    sig = 1.0 / (1.0 + np.exp(-np.asarray(theta)))
+    du_dtheta = (np.asarray(free.upper) - np.asarray(free.lower)) * sig * (1.0 - sig)
+    j_u = j_theta / np.where(du_dtheta > 0, du_dtheta, 1e-300)[None, :]
+    m = int(np.asarray(args.obs.weight).sum())
+    n_exposure = {"fixed": 0, "global": 1}.get(args.obs.exposure, args.obs.observed.shape[1])
+    dof = max(m - n - n_exposure, 1)
+    chi2_red = 2.0 * float(cost) / dof
+    scale2 = 1.0 if sigma_calibrated else chi2_red
+    sv = np.linalg.svd(j_u, compute_uv=False) if j_u.size else np.zeros(0)
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
+    cov_u = np.linalg.pinv(j_u.T @ j_u) * scale2
+    cov_theta = np.linalg.pinv(j_theta.T @ j_theta) * scale2
+    cov_scaled = dvals @ cov_theta @ dvals.T  # physical, c in 1e-17
+    unit = np.array([C_UNIT if nm == "c" else 1.0 for nm in names])
+    cov = cov_scaled * np.outer(unit, unit)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    corr = _correlation(cov)
+    corr_u = _correlation(cov_u)
+    values = {nm: float(vals_scaled[i] * unit[i]) for i, nm in enumerate(names)}
+
+    dfun = lambda x: derived_quantities(_full_values(x, args))  # noqa: E731
+    xv = jnp.asarray(vals_scaled)
+    d_val = np.asarray(dfun(xv))
+    d_jac = np.asarray(jax.jacfwd(dfun)(xv))
+    d_std = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", d_jac, cov_scaled, d_jac), 0.0, None))
+    derived = {k: (float(d_val[i]), float(d_std[i])) for i, k in enumerate(DERIVED_NAMES)}
+    exposure_std = None
+    if joint is not None:
+        cov_joint = np.linalg.pinv(joint.T @ joint) * scale2
+        exposure_std = exposure * float(np.sqrt(max(cov_joint[-1, -1], 0.0)))
+
+    warnings = []
+    if status != "converged":
+        warnings.append(f"the solver did not converge ({status}); the estimates and errors are not reliable")
+    if "c" in names and "K" in names:
+        warnings.append("c and K are both free but enter the model only as the product c*K (eq. 12): the data "
+                        "constrain c*K along a ridge, not c and K separately; K is held only by its prior box "
+                        "0.656..0.69. Fix K (default 0.6777) to report c")
+    if "p_n" in names and args.obs.exposure != "fixed":
+        warnings.append("p_n is free but the photo is uncalibrated: p_n scales the Rayleigh brightness, which "
+                        "the fitted exposure absorbs, so p_n is (nearly) degenerate with the exposure")
+    for nm in free.at_bound(theta):
+        warnings.append(f"{nm} = {values[nm]:.4g} is at a bound of its box; the data push it outside, its std "
+                        "is not meaningful (check the model, mask, or units)")
+    if cond > CONDITION_LIMIT:
+        weakest_direction = np.linalg.svd(j_u)[2][-1]
+        weak = names[int(np.argmax(np.abs(weakest_direction)))]
+        warnings.append(f"the weighted Jacobian is ill-conditioned (condition number {cond:.2g}); the data "
+                        f"barely constrain a combination dominated by {weak}")
+    for i, k in itertools.combinations(range(n), 2):
+        if abs(corr_u[i, k]) > CORRELATION_LIMIT:
+            a, b = (coordinate_name(x) for x in (names[i], names[k]))
+            warnings.append(f"{a} and {b} are strongly correlated ({corr_u[i, k]:+.3f}): the data "
+                            "cannot separate them well")
+    if sigma_calibrated and chi2_red > 4.0:
+        warnings.append(f"reduced chi-square {chi2_red:.3g} >> 1: the model does not fit the data within the "
+                        "given sigmas (single scattering? calibration? clouds?)")
+    if n == 0:
+        warnings.append("no free parameter")
+    return Diagnostics(names=names, values=values, std={nm: float(std[i]) for i, nm in enumerate(names)},
+                       covariance=cov, correlation=corr, singular_values=sv, condition_number=cond,
+                       reduced_chi2=chi2_red, dof=dof, covariance_scaled=not sigma_calibrated, exposure=exposure,
+                       exposure_std=exposure_std, derived=derived, warnings=warnings,
+                       fitted=fitted, coordinate_correlation=corr_u)

@@ -1,0 +1,228 @@
+"""Weighted, bounded, robust nonlinear least squares with optimistix.
+
+``residuals(theta, args)`` is a MODULE-LEVEL function of the unbounded
+parameters ``theta`` (see :mod:`fitting._parameters`) and of ``args``, a
+:class:`FitArgs` pytree holding all the data. Its compiled solver is cached by
+the structure of ``args`` only (shapes, the static ``Model``, the free names),
+so a second image of the same size and pixel budget does not recompile.
+
+Exposure (``Observation.exposure``) is profiled out in closed form inside
+``residuals`` (variable projection). Robust losses are applied by transforming
+each whitened residual r into ``r * sqrt(2 rho(r) / r^2)`` so that
+``0.5 * sum(r_t^2) = sum(rho(r))``: Huber (``rho = r^2/2`` inside k, linear
+beyond) and Cauchy (``rho = k^2/2 log(1 + r^2/k^2)``), k = ``robust_scale``.
+
+Solvers: ``lm`` (``optx.LevenbergMarquardt``, default), ``dogleg``,
+``gauss-newton``, ``bfgs`` (``optx.minimise`` on ``0.5 sum r^2``). Every
+solve runs with ``throw=False``; ``sol.result`` is mapped to words by
+:func:`result_message`.
+
+Example:
+    >>> sol = solve(args, theta0, solver="lm")                  # doctest: +SKIP
+    >>> sol.status, sol.n_steps, sol.cost                       # doctest: +SKIP
+    ('converged', 7, 2011.3)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Float
+
+from ._errors import InputError
+from ._observation import Observation
+from ._parameters import PARAMETER_ORDER, FreeParameters
+
+__all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
+           "result_message", "LSQSolution", "make_args"]
+
+SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
+
+
+class FitArgs(eqx.Module):
+    """Everything ``residuals`` needs besides theta.
+
+    Attributes:
+        obs: the :class:`~fitting._observation.Observation` (arrays).
+        fixed: (5,) values of c, v, K, p_n, g used where not free (c in physical units).
+        free: :class:`~fitting._parameters.FreeParameters` (static).
+        model: ``atmos_jax.Model`` (static).
+    """
+
+    obs: Observation
+    fixed: Float[Array, "5"]
+    free: FreeParameters = eqx.field(static=True)
+    model: object = eqx.field(static=True)
+
+
+    def fixed_dict(self) -> dict:
+        """{name: fixed value} of c, v, K, p_n, g (traced arrays inside jit)."""
+        return {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
+
+
+def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> FitArgs:
+    """Build :class:`FitArgs` (``fixed``: {name: value}, c physical)."""
+    vec = jnp.asarray([float(fixed[n]) for n in PARAMETER_ORDER], jnp.result_type(float))
+    return FitArgs(obs=obs, fixed=vec, free=free, model=model)
+
+
+def params_from_theta(theta: Float[Array, " n"], args: FitArgs):
+    """``atmos_jax.Params`` with the fixed values and the free ones from ``theta``."""
+    import atmos_jax
+
+    vals = args.fixed_dict()
+    vals.update(args.free.values(theta, vals))
+    return atmos_jax.Params(**vals)
+
+
+def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, "N C"]:
+    """Model values in data units before exposure: ``scale * sky_radiance`` per row (own sun each)."""
+    import atmos_jax
+
+    params = params_from_theta(theta, args)
+    model = args.model
+    rad = jax.vmap(lambda d, s: atmos_jax.sky_radiance(d, s, params, model))(args.obs.view_dirs, args.obs.sun_dirs)
+    return rad * args.obs.scale
+
+
+def profiled_exposure(pred: Float[Array, "N C"], obs: Observation) -> Float[Array, " C"]:
+    """Closed-form weighted least-squares exposure per channel (all equal for ``"global"``; 1 for ``"fixed"``)."""
+    n_ch = pred.shape[1]
+    if obs.exposure == "fixed":
+        return jnp.ones((n_ch,), pred.dtype)
+    w = obs.weight / obs.sigma ** 2
+    num, den = w * obs.observed * pred, w * pred * pred
+    tiny = jnp.finfo(pred.dtype).tiny
+    if obs.exposure == "global":
+        e = jnp.sum(num) / jnp.maximum(jnp.sum(den), tiny)
+        return jnp.full((n_ch,), e)
+    return jnp.sum(num, axis=0) / jnp.maximum(jnp.sum(den, axis=0), tiny)
+
+
+def robust_transform(r, kind: str, k: float):
+    """``r * sqrt(2 rho(r) / r^2)`` for the Huber / Cauchy loss of scale k (identity for ``none``)."""
+    if kind == "none":
+        return r
+    u = (r / k) ** 2
+    if kind == "huber":
+        a = jnp.abs(r)
+        factor = jnp.where(a <= k, 1.0, jnp.sqrt(jnp.maximum(2.0 * k * a - k * k, 0.0) / jnp.maximum(r * r, 1e-300)))
+        return r * factor
+    safe = jnp.where(u > 1e-8, u, 1.0)
+    ratio = jnp.where(u > 1e-8, jnp.log1p(safe) / safe, 1.0 - 0.5 * u)  # log(1+u)/u, smooth at 0
+    return r * jnp.sqrt(ratio)
+
+
+def whitened_residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
+    """``(data - E * model) / sigma`` on used entries (0 elsewhere), flattened; no robust transform."""
+    obs = args.obs
+    pred = predicted_radiance(theta, args)
+    e = profiled_exposure(pred, obs)
+    r = jnp.sqrt(obs.weight) * (obs.observed - e[None, :] * pred) / obs.sigma
+    return r.reshape(-1)
+
+
+def residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
+    """The solver's residual vector: whitened residuals through the robust transform (module level)."""
+    r = whitened_residuals(theta, args)
+    return robust_transform(r, args.obs.robust, args.obs.robust_scale)
+
+
+def _half_sum_of_squares(theta, args):
+    r = residuals(theta, args)
+    return 0.5 * jnp.sum(r * r)
+
+
+# ----------------------------------------------------------------------------- solving
+
+_RESULT_WORDS = [
+    ("successful", "converged"),
+    ("nonlinear_max_steps_reached", "stopped: the maximum number of steps was reached before convergence"),
+    ("max_steps_reached", "stopped: the maximum number of steps was reached before convergence"),
+    ("nonlinear_divergence", "failed: the iteration diverged"),
+    ("singular", "failed: a singular linear system was met (parameters not identifiable?)"),
+    ("breakdown", "failed: the linear solver broke down"),
+    ("stagnation", "failed: the linear solver stagnated"),
+    ("conlim", "failed: the linear system is too ill-conditioned"),
+    ("nonfinite", "failed: the residuals became non-finite (NaN/inf)"),
+    ("nonfinite_input", "failed: non-finite input"),
+]
+
+
+def result_message(result) -> str:
+    """Plain words for an ``optx.RESULTS`` member (``"converged"`` when successful)."""
+    if result == optx.RESULTS.successful:
+        return "converged"
+    for name, words in _RESULT_WORDS:
+        member = getattr(optx.RESULTS, name, None)
+        if member is not None and result == member:
+            return words
+    return "failed: the solver reported an unknown error"
+
+
+def _make_solver(name: str, rtol: float, atol: float):
+    if name == "lm":
+        return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    if name == "dogleg":
+        return optx.Dogleg(rtol=rtol, atol=atol)
+    if name == "gauss-newton":
+        return optx.GaussNewton(rtol=rtol, atol=atol)
+    if name == "bfgs":
+        return optx.BFGS(rtol=rtol, atol=atol)
+    raise InputError(f"unknown solver {name!r}", f"use one of {', '.join(SOLVERS)}")
+
+
+def _solve_impl(theta0, args, solver, max_steps):
+    if isinstance(solver, optx.BFGS):
+        sol = optx.minimise(_half_sum_of_squares, solver, theta0, args=args, max_steps=max_steps, throw=False)
+    else:
+        sol = optx.least_squares(residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
+    r = residuals(sol.value, args)
+    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
+
+
+#: the jitted solve (module level: one compile per args structure; tests may wrap it)
+_solve = eqx.filter_jit(_solve_impl)
+
+
+@dataclasses.dataclass
+class LSQSolution:
+    """theta (n,), status (words), success (bool), n_steps, cost (0.5 sum r^2), starts tried."""
+
+    theta: np.ndarray
+    status: str
+    success: bool
+    n_steps: int
+    cost: float
+    n_starts: int = 1
+    start_costs: list = dataclasses.field(default_factory=list)
+
+
+def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rtol: float = 1e-8,
+          atol: float = 1e-8, starts=None) -> LSQSolution:
+    """Minimise ``0.5 sum residuals^2`` from ``theta0`` (and from each row of ``starts``, if given).
+
+    Returns the solution of lowest cost; ``n_steps`` sums over starts.
+    """
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError("fitting needs float64: call jax.config.update('jax_enable_x64', True) first")
+    opt = _make_solver(solver, rtol, atol)
+    candidates = [np.asarray(theta0, float)] + ([np.asarray(s, float) for s in starts] if starts is not None else [])
+    best, costs, total_steps = None, [], 0
+    for t0 in candidates:
+        value, result, steps, cost = _solve(jnp.asarray(t0), args, opt, int(max_steps))
+        cost = float(cost)
+        costs.append(cost)
+        total_steps += int(steps)
+        if np.isfinite(cost) and (best is None or cost < best[3]):
+            best = (np.asarray(value), result, int(steps), cost)
+    if best is None:
+        return LSQSolution(np.asarray(candidates[0]), "failed: the cost is not finite at any start", False,
+                           total_steps, float("nan"), len(candidates), costs)
+    status = result_message(best[1])
+    return LSQSolution(best[0], status, status == "converged", total_steps, best[3], len(candidates), costs)

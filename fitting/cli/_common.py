@@ -1,0 +1,173 @@
+"""Shared pieces of the ``atmos-fit`` subcommands: parser, errors, float64, outputs.
+
+Bad input ends every subcommand the same way: ONE line on stderr,
+``atmos-fit: error: <problem>; fix: <remedy>``, exit status 2, no traceback and
+nothing written. Outputs go to ``--out DIR``; an existing non-empty folder is
+only reused with ``--force``. Heavy modules (jax, numpy, OpenImageIO) are
+imported inside functions so ``--help`` is instant.
+
+Example:
+    >>> parser = make_parser("image", "fit a sky photograph")       # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import sys
+
+PROG = "atmos-fit"
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 1
+
+
+class UsageError(Exception):
+    """Bad command-line usage: a one-line message ``problem; fix: remedy``."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line (raised as :class:`UsageError`)."""
+
+    def error(self, message):
+        raise UsageError(f"{message}; fix: see '{self.prog} --help'")
+
+
+def make_parser(command: str, description: str) -> Parser:
+    """A subcommand parser named ``atmos-fit COMMAND``."""
+    return Parser(prog=f"{PROG} {command}", description=description,
+                  formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def add_fit_options(p: argparse.ArgumentParser, default_free: str) -> None:
+    """Options shared by every fit: free set, model, solver, MCMC, output."""
+    g = p.add_argument_group("fit")
+    g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g "
+                   f"(default {default_free})")
+    g.add_argument("--model", default="auto", metavar="auto|fast|accurate|JSON",
+                   help="forward-model configuration (default auto)")
+    g.add_argument("--solver", default="lm", choices=("lm", "dogleg", "gauss-newton", "bfgs"),
+                   help="least-squares solver (default lm = Levenberg-Marquardt)")
+    g.add_argument("--multistart", type=int, default=0, metavar="N", help="extra random starts from the prior box")
+    g.add_argument("--robust", default="none", choices=("none", "huber", "cauchy"), help="robust loss")
+    g.add_argument("--sun-cone", type=float, default=5.0, metavar="DEG",
+                   help="ignore data within DEG of the sun (default 5)")
+    m = p.add_argument_group("posterior")
+    m.add_argument("--mcmc", action="store_true", help="sample the posterior with emcee after the fit")
+    m.add_argument("--walkers", type=int, default=32, metavar="N", help="emcee walkers (default 32)")
+    m.add_argument("--steps", type=int, default=1000, metavar="N", help="emcee steps (default 1000)")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    o.add_argument("--force", action="store_true", help="write into an existing non-empty output folder")
+
+
+def fail(message: str) -> int:
+    """Print the one-line error and return the bad-input exit status."""
+    text = " ".join(str(message).split())
+    print(f"{PROG}: error: {text}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def check_out_dir(out, force: bool) -> pathlib.Path:
+    """The output folder; UsageError if it exists non-empty without ``--force`` (nothing is created here)."""
+    path = pathlib.Path(out)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--out {path} exists and is not a folder; fix: give a folder name")
+    if path.is_dir() and any(path.iterdir()) and not force:
+        raise UsageError(f"output folder {path} exists and is not empty; fix: give another --out, or --force "
+                         "to overwrite")
+    return path
+
+
+def enable_float64() -> None:
+    """float64 for fitting (CLI only; the library never does this) and a persistent compile cache."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    cache = os.environ.get("ATMOS_JAX_CACHE", str(pathlib.Path.home() / ".cache" / "atmos-jax" / "jax"))
+    if cache and cache.lower() != "none":
+        try:
+            pathlib.Path(cache).mkdir(parents=True, exist_ok=True)
+            jax.config.update("jax_compilation_cache_dir", cache)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        except (OSError, AttributeError):  # read-only home or an old jax: just no cache
+            pass
+
+
+def command_line(command: str, argv) -> list:
+    """The command line for provenance (``sys.argv`` when run from the shell)."""
+    return list(sys.argv) if argv is None else [PROG, command, *map(str, argv)]
+
+
+def progress(message: str) -> None:
+    """A progress line on stderr."""
+    print(f"[{PROG}] {message}", file=sys.stderr, flush=True)
+
+
+def run_guarded(body, argv) -> int:
+    """Run ``body(argv)``; bad input -> one line + exit 2, other errors -> one line + exit 1."""
+    from .._errors import InputError
+
+    try:
+        return int(body(argv) or 0)
+    except (UsageError, InputError) as e:
+        return fail(str(e))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - an internal error: one line unless debugging
+        if os.environ.get("ATMOS_FIT_DEBUG"):
+            raise
+        print(f"{PROG}: internal error: {type(e).__name__}: {' '.join(str(e).split())} "
+              "(set ATMOS_FIT_DEBUG=1 for a traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def write_outputs(result, out: pathlib.Path, *, force: bool, image_outputs=None, mcmc=None) -> list:
+    """Write result.json, the observed-vs-fitted figure, image outputs and the MCMC chain plots.
+
+    Args:
+        result: a FitResult.
+        image_outputs: callable(out) -> list of paths (fitted render, residual), for photos.
+        mcmc: (walkers, steps) to sample the posterior first, or None.
+    Returns the written paths.
+    """
+    import numpy as np
+
+    from .._api import sample_posterior
+    from .._plots import plot_corner, plot_observed_vs_fitted, plot_traces
+    from .._result import write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    if mcmc is not None:
+        walkers, steps = mcmc
+        chain_path = out / "chain.h5"
+        if chain_path.exists() and force:
+            chain_path.unlink()
+        progress(f"MCMC: {walkers} walkers x {steps} steps ...")
+        summary = sample_posterior(result, n_walkers=walkers, n_steps=steps, chain_path=chain_path, progress=True)
+        written.append(chain_path)
+        sampler = result.sampler
+        fixed = result.args.fixed_dict()
+        fp = result.args.free
+        import jax
+        import jax.numpy as jnp
+
+        flat = sampler.get_chain(discard=summary["discard"], flat=True)
+        vals = np.asarray(jax.vmap(lambda t: jnp.stack(list(fp.values(t, fixed).values())))(jnp.asarray(flat)))
+        written.append(plot_corner(vals, fp.names, out / "corner.png"))
+        chain = sampler.get_chain()
+        cv = np.asarray(jax.vmap(jax.vmap(lambda t: jnp.stack(list(fp.values(t, fixed).values()))))(
+            jnp.asarray(chain)))
+        written.append(plot_traces(cv, fp.names, out / "traces.png"))
+    if image_outputs is not None:
+        written += list(image_outputs(out))
+    written.append(plot_observed_vs_fitted(result, out / "observed_vs_fitted.png"))
+    written.append(write_json(out / "result.json", result.to_dict()))
+    return written
+
+
+def print_summary(result, truth=None) -> None:
+    """The estimates on stdout."""
+    print(result.summary(truth))

@@ -1,0 +1,68 @@
+"""``atmos-fit aeronet FILE.alm|FILE.ppl [--time ISO]``: fit AERONET sky-scan sequences.
+
+A sequence is the 1020 nm scan starting at ``--time`` and the scans that
+follow within minutes, all wavelengths together, absolute radiances (each
+scan with its own sun zenith). Without ``--time`` every sequence of the file
+is fitted, each into its own sub-folder ``<start>_<kind>/`` of ``--out``.
+``result.json`` carries AERONET's own inversion (alpha 440-870, tau 440)
+under ``"reference"`` beside ours.
+
+Example:
+    atmos-fit aeronet 170901_170930_Technion_Haifa_IL.alm --time 2017-09-05T05:46:19Z --out fit/
+"""
+
+from __future__ import annotations
+
+from ._common import add_fit_options, check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
+
+
+def build_parser():
+    p = make_parser("aeronet", __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1])
+    p.add_argument("path", help="AERONET V2 raw almucantar (.alm) or principal-plane (.ppl) file")
+    p.add_argument("--time", metavar="ISO", help="start of one sequence's 1020 nm scan, UTC (default: all)")
+    p.add_argument("--bandwidth", type=float, default=10.0, metavar="NM", help="filter width (default 10 nm)")
+    p.add_argument("--rel-noise", type=float, default=0.05, metavar="F", help="relative noise (default 0.05)")
+    add_fit_options(p, "c,v,g")
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of ``atmos-fit aeronet``."""
+    return run_guarded(_main, argv)
+
+
+def _main(argv) -> int:
+    a = build_parser().parse_args(argv)
+    out = check_out_dir(a.out, a.force)
+    from ._common import enable_float64
+
+    enable_float64()
+    from .._api import fit_aeronet
+    from .._io_aeronet import find_sequence, load_aeronet_sequences
+    from .._observation import NoiseModel
+
+    seqs = load_aeronet_sequences(a.path)
+    if a.time is not None:
+        seqs = [find_sequence(seqs, a.time)]
+    progress(f"{len(seqs)} sequence(s) to fit (the first fit compiles, ~30 s) ...")
+    from .._io_image import file_sha256
+
+    sha = file_sha256(a.path)
+    for i, q in enumerate(seqs):
+        (res,) = fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
+                             noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
+                             sun_cone_deg=a.sun_cone, argv=command_line("aeronet", argv))
+        res.provenance["inputs"] = {str(a.path): sha}
+        sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
+        write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+        ref = res.reference
+        ours = ref["ours"]
+        theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}"
+                  if ref["available"] else "no AERONET inversion matched")
+        progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: {res.status}; ours alpha440-870 "
+                 f"{ours['alpha440_870']['value']:.3f} +- {ours['alpha440_870']['std']:.3f}, AOD440 "
+                 f"{ours['aod440']['value']:.3f} +- {ours['aod440']['std']:.3f}; {theirs}")
+        if len(seqs) == 1:
+            print(res.summary())
+    print(f"wrote {out}")
+    return 0
