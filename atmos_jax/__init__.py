@@ -1,72 +1,61 @@
 """atmos_jax: differentiable daylight sky scattering (Wallner 2011 / Preetham 2003 and beyond).
 
 The public face: everything a user needs is re-exported here; the
-implementation lives in small private modules, one concept each.
+implementation lives in small private modules, one concept each. Names load
+lazily on first use, so ``import atmos_jax`` (and ``atmos-render --help``)
+does not pay for importing JAX until something is computed.
 
 Example:
     >>> import atmos_jax as aj
     >>> L = aj.sky_radiance(aj.direction_from_angles(0.5, 1.0), aj.sun_direction(40.0, 180.0), aj.Params())
 """
 
-from ._coefficients import (
-    air_refractive_index_minus_one,
-    angular_scattering_coefficient,
-    bodhaine_rayleigh_optical_depth,
-    concentration_from_turbidity,
-    k_curve,
-    king_factor,
-    mie_coefficient,
-    mie_unit_factor,
-    rayleigh_angular_coefficient,
-    rayleigh_coefficient,
-    rayleigh_sea_level_coefficient,
-    turbidity_from_concentration,
-)
-from ._constants import (
-    AEROSOL_SCALE_HEIGHT_M,
-    ATMOSPHERE_HEIGHT_M,
-    EARTH_RADIUS_M,
-    K_TABLE_V4,
-    PHYSICAL,
-    RAYLEIGH_SCALE_HEIGHT_M,
-    SEED,
-    RayleighConstants,
-    rgb_wavelengths,
-    wavelength_blue,
-    wavelength_green,
-    wavelength_red,
-)
-from ._geometry import angles_from_direction, direction_from_angles, scattering_cosine, sun_direction
-from ._integrate import (
-    inscattering_constant_density,
-    inscattering_plane_parallel_layers,
-    inscattering_quadrature,
-    radiance_along_ray,
-    sky_radiance_from_inscattering,
-)
-from ._model import Model, sky_radiance, sky_spectral_radiance, transmittance
-from ._optical import (
-    chapman_function,
-    extinction,
-    optical_length,
-    optical_length_to_top_quadrature,
-    optical_length_to_top_spherical,
-    optical_mass,
-)
-from ._params import PARAMETER_NAMES, Params, aerosol_optical_depth, angstrom_exponent, rayleigh_optical_depth, turbidity
-from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized
-from ._spectral import (
-    COLOR_OUTPUTS,
-    DOBSON_UNIT,
-    available_cameras,
-    band_edges,
-    band_wavelengths,
-    color_weights,
-    earth_sun_distance_factor,
-    ozone_cross_section,
-    ozone_optical_depth,
-    solar_irradiance_at,
-    solar_spectrum,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
+
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "_camera": ("camera_from_dict", "CAMERA_MODELS", "EquirectangularCamera", "FisheyeEquidistantCamera", "KannalaBrandtCamera", "PinholeCamera", "rotation_from_yaw_pitch_roll",),
+    "_coefficients": ("air_refractive_index_minus_one", "angular_scattering_coefficient", "bodhaine_rayleigh_optical_depth", "concentration_from_turbidity", "k_curve", "king_factor", "mie_coefficient", "mie_unit_factor", "rayleigh_angular_coefficient", "rayleigh_coefficient", "rayleigh_sea_level_coefficient", "turbidity_from_concentration",),
+    "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
+    "_geometry": ("angles_from_direction", "direction_from_angles", "scattering_cosine", "sun_direction",),
+    "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "radiance_along_ray", "sky_radiance_from_inscattering",),
+    "_model": ("Model", "sky_radiance", "sky_spectral_radiance", "transmittance",),
+    "_optical": ("chapman_function", "erfcx", "extinction", "optical_length", "optical_length_to_top_quadrature", "optical_length_to_top_spherical", "optical_mass",),
+    "_params": ("aerosol_optical_depth", "angstrom_exponent", "PARAMETER_NAMES", "Params", "rayleigh_optical_depth", "turbidity",),
+    "_phase": ("cornette_shanks_phase", "henyey_greenstein_phase", "rayleigh_phase", "rayleigh_phase_depolarized",),
+    "_render": ("render", "render_directions",),
+    "_spectral": ("available_cameras", "band_edges", "band_wavelengths", "COLOR_OUTPUTS", "color_weights", "DOBSON_UNIT", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum",),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'atmos_jax' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__
+
+
+if TYPE_CHECKING:  # static analysers and IDEs see the real imports
+    from ._camera import camera_from_dict, CAMERA_MODELS, EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera, rotation_from_yaw_pitch_roll  # noqa: F401
+    from ._coefficients import air_refractive_index_minus_one, angular_scattering_coefficient, bodhaine_rayleigh_optical_depth, concentration_from_turbidity, k_curve, king_factor, mie_coefficient, mie_unit_factor, rayleigh_angular_coefficient, rayleigh_coefficient, rayleigh_sea_level_coefficient, turbidity_from_concentration  # noqa: F401
+    from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401
+    from ._geometry import angles_from_direction, direction_from_angles, scattering_cosine, sun_direction  # noqa: F401
+    from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, radiance_along_ray, sky_radiance_from_inscattering  # noqa: F401
+    from ._model import Model, sky_radiance, sky_spectral_radiance, transmittance  # noqa: F401
+    from ._optical import chapman_function, erfcx, extinction, optical_length, optical_length_to_top_quadrature, optical_length_to_top_spherical, optical_mass  # noqa: F401
+    from ._params import aerosol_optical_depth, angstrom_exponent, PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity  # noqa: F401
+    from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized  # noqa: F401
+    from ._render import render, render_directions  # noqa: F401
+    from ._spectral import available_cameras, band_edges, band_wavelengths, COLOR_OUTPUTS, color_weights, DOBSON_UNIT, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum  # noqa: F401

@@ -165,9 +165,10 @@ def k_curve(wavelength: Float[ArrayLike, "..."], K: Float[ArrayLike, ""]) -> Flo
         0.6564
     """
     lam_nm = jnp.asarray(wavelength) * 1e9
+    dtype = lam_nm.dtype if jnp.issubdtype(lam_nm.dtype, jnp.floating) else jnp.result_type(float)
     table_nm, table_k = K_TABLE_V4
     k_ref = float(np.interp(K_REFERENCE_WAVELENGTH_M * 1e9, table_nm, table_k))
-    shape = jnp.interp(lam_nm, jnp.asarray(table_nm), jnp.asarray(table_k / k_ref))
+    shape = jnp.interp(lam_nm, jnp.asarray(table_nm, dtype), jnp.asarray(table_k / k_ref, dtype))
     return K * shape
 
 

@@ -38,7 +38,9 @@ PARAMETER_NAMES = ("c", "v", "K", "p_n", "g")
 
 
 def _f(x) -> Array:
-    return jnp.asarray(x, dtype=jnp.result_type(float))
+    """A float array; floating inputs keep their dtype (float32 stays float32 under x64)."""
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
 
 
 class Params(eqx.Module):
