@@ -16,8 +16,9 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M
 from ._geometry import altitude_from_radius, ray_length_to_top
-from ._numerics import one_minus_exp_over_x
+from ._numerics import one_minus_exp_over_x, safe_sqrt
 from ._optical import (
+    chapman_from_p,
     chapman_function,
     gauss_legendre_unit,
     optical_length_exponential_plane_parallel,
@@ -34,6 +35,7 @@ __all__ = [
     "inscattering_quadrature",
     "ViewNodes",
     "view_nodes",
+    "view_nodes_node_major",
 ]
 
 _PP_MU_MIN = 1e-4
@@ -164,15 +166,38 @@ def view_nodes(
     for molecules and ``aerosol_extinction`` for aerosol, 1/m), so long, nearly
     horizontal rays keep their nodes where the light comes from; taking the
     least extinguished band keeps the mapped integrand bounded for all bands.
+
+    Returns arrays of shape ``(P, n)``; the forward model uses the node-major
+    ``(n, P)`` form of :func:`view_nodes_node_major` (pixels innermost, which XLA
+    on CPU vectorises about 7x better).
     """
+    nodes = view_nodes_node_major(
+        mu_view, cos_theta, mu_sun, cluster_height, n_nodes, spherical, cluster_extinction, aerosol_extinction,
+        aerosol_height,
+    )
+    return ViewNodes(nodes.s.T, nodes.w.T, nodes.h.T, nodes.mu_sun.T, nodes.mu_view.T)
+
+
+def view_nodes_node_major(
+    mu_view: Float[Array, " P"],
+    cos_theta: Float[Array, " P"],
+    mu_sun: Float[ArrayLike, ""],
+    cluster_height: Float[ArrayLike, ""],
+    n_nodes: int,
+    spherical: bool,
+    cluster_extinction: Float[ArrayLike, ""] = 0.0,
+    aerosol_extinction: Float[ArrayLike, ""] = 0.0,
+    aerosol_height: Float[ArrayLike, ""] = 1200.0,
+) -> ViewNodes:
+    """:func:`view_nodes` with arrays of shape ``(n, P)`` (node axis first, pixels contiguous)."""
     x, w = gauss_legendre_unit(n_nodes)
     dtype = mu_view.dtype
-    x = jnp.asarray(x, dtype)[None, :]
-    w = jnp.asarray(w, dtype)[None, :]
+    x = jnp.asarray(x, dtype)[:, None]
+    w = jnp.asarray(w, dtype)[:, None]
     H = cluster_height
     R = EARTH_RADIUS_M
-    mu = jnp.maximum(mu_view, 0.0)[:, None]
-    ct = cos_theta[:, None]
+    mu = jnp.maximum(mu_view, 0.0)[None, :]
+    ct = cos_theta[None, :]
     if spherical:
         S = ray_length_to_top(R, mu, R + ATMOSPHERE_HEIGHT_M)
         L = H * chapman_function(R / H, mu)
@@ -185,12 +210,13 @@ def view_nodes(
     a = -jnp.expm1(-S / L)  # density mass fraction of the ray below its end
     # Second map: uniform in the transmittance-weighted mass, for a ray of
     # optical depth k = kappa L a (exact for T = exp(-k q), q the mass fraction).
-    k = cluster_extinction * L * a + aerosol_extinction * L_m
-    use = k > 1e-6
-    ks = jnp.where(use, k, 1.0)
-    b = -jnp.expm1(-ks)
-    y = jnp.where(use, -jnp.log1p(-x * b) / ks, x)
-    dy = jnp.where(use, b / (ks * (1.0 - x * b)), 1.0)
+    # k is floored at 1e-6 (where the map is the identity to 1e-6) instead of
+    # switching branches: selects on broadcast operands do not vectorise on CPU.
+    k = jnp.maximum(cluster_extinction * L * a + aerosol_extinction * L_m, 1e-6)
+    b = -jnp.expm1(-k)
+    xb = x * b
+    y = -jnp.log1p(-xb) / k
+    dy = b / (k * (1.0 - xb))
     q = a * y
     s = -L * jnp.log1p(-q)
     ws = w * dy * a * L / (1.0 - q)
@@ -234,6 +260,100 @@ def _sun_optical_length(nodes: ViewNodes, H, spherical: bool, sun_path: str, n_s
     return optical_length_to_top_spherical(R + nodes.h, nodes.mu_sun, H, R)
 
 
+def _sum_leading(x):
+    """Sum over the leading axis by pairwise halving (elementwise adds).
+
+    XLA's CPU reduction of a short middle/leading axis (``jnp.sum(x, axis=1)``
+    of a ``(B, n, P)`` array) runs about 50x slower than the same sum written
+    as ``log2(n)`` elementwise additions of contiguous halves, which fuse with
+    the producer and vectorise over the pixels.
+    """
+    while x.shape[0] > 1:
+        m = x.shape[0]
+        h = m // 2
+        y = x[:h] + x[h : 2 * h]
+        x = y if m % 2 == 0 else jnp.concatenate([y, x[2 * h :]], axis=0)
+    return x[0]
+
+
+def _top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
+    """Chapman optical lengths to space for ``mu >= 0`` and two scale heights sharing work (m).
+
+    ``l_i = H_i rho_i Ch(r / H_i, mu)`` with ``p_i = sqrt(2 (1 - mu^2) H_i / r)``:
+    one square root serves both species (``p ∝ sqrt(H)``).
+    """
+    tiny = 1e-30 if r.dtype == jnp.float64 else 1e-20
+    base = jnp.sqrt(jnp.maximum(2.0 * (1.0 - mu) * (1.0 + mu) / r, tiny))
+    l_r = H_r * rho_r * chapman_from_p(base * jnp.sqrt(H_r), mu)
+    l_m = H_m * rho_m * chapman_from_p(base * jnp.sqrt(H_m), mu)
+    return l_r, l_m
+
+
+def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m):
+    """Optical lengths from radius ``r`` toward the sun (local cosine ``mu_s``, any sign), two species.
+
+    Same values as :func:`optical_length_to_top_spherical` (Chapman, the
+    tangent-point reflection for ``mu_s < 0``, a huge length for rays that meet
+    the ground), with the density factors ``rho_i = exp(-h / H_i)`` passed in.
+    """
+    R = EARTH_RADIUS_M
+    amu = jnp.abs(mu_s)
+    up_r, up_m = _top_lengths_up(r, amu, rho_r, rho_m, H_r, H_m)
+    r_t = r * safe_sqrt(1.0 - mu_s * mu_s)
+    h_t = r_t - R
+    sq = jnp.sqrt(0.5 * jnp.pi * jnp.maximum(r_t, R))
+
+    def down(H, up):
+        return 2.0 * H * jnp.exp(jnp.minimum(-h_t / H, 50.0)) * sq / jnp.sqrt(H) - up
+
+    hits_ground = (mu_s < 0) & (r_t < R)
+    big_r = H_r * jnp.exp(50.0)
+    big_m = H_m * jnp.exp(50.0)
+    l_r = jnp.where(mu_s >= 0, up_r, jnp.where(hits_ground, big_r, down(H_r, up_r)))
+    l_m = jnp.where(mu_s >= 0, up_m, jnp.where(hits_ground, big_m, down(H_m, up_m)))
+    return l_r, l_m
+
+
+def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path: str, n_sun: int):
+    """(rho_r, rho_m, l_r, l_m), each ``(n, P)``: node densities and view + sun optical lengths (m).
+
+    ``nodes`` are node-major (:func:`view_nodes_node_major`), except for the
+    nested-quadrature reference, which works on :func:`view_nodes` ``(P, n)``
+    arrays and is transposed at the end.
+    """
+    if not spherical:
+        # exact plane-parallel: l_view = H (1 - rho) / mu, l_sun = H rho / mu_sun; one expm1 per species
+        mu = jnp.maximum(mu_view, _PP_MU_MIN)[None, :]
+        mu0 = jnp.maximum(nodes.mu_sun, _PP_MU_MIN)
+        em_r = jnp.expm1(-nodes.h / H_r)
+        em_m = jnp.expm1(-nodes.h / H_m)
+        rho_r, rho_m = 1.0 + em_r, 1.0 + em_m
+        l_r = H_r * (rho_r / mu0 - em_r / mu)
+        l_m = H_m * (rho_m / mu0 - em_m / mu)
+        return rho_r, rho_m, l_r, l_m
+    rho_r = jnp.exp(-nodes.h / H_r)
+    rho_m = jnp.exp(-nodes.h / H_m)
+    if sun_path == "quadrature":
+        l_r = _view_optical_length(nodes, mu_view, H_r, True, sun_path, n_sun) + _sun_optical_length(
+            nodes, H_r, True, sun_path, n_sun
+        )
+        l_m = _view_optical_length(nodes, mu_view, H_m, True, sun_path, n_sun) + _sun_optical_length(
+            nodes, H_m, True, sun_path, n_sun
+        )
+        return rho_r.T, rho_m.T, l_r.T, l_m.T
+    # Chapman: l(0 -> s) = l(0 -> top) - l(s -> top) along the (upward) view ray, plus the sun path
+    R = EARTH_RADIUS_M
+    r = R + nodes.h
+    mu0 = jnp.maximum(mu_view, 0.0)[None, :]
+    one = jnp.ones_like(mu0)
+    top0_r, top0_m = _top_lengths_up(jnp.full_like(mu0, R), mu0, one, one, H_r, H_m)
+    tops_r, tops_m = _top_lengths_up(r, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
+    sun_r, sun_m = _sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m)
+    l_r = jnp.maximum(top0_r - tops_r, 0.0) + sun_r
+    l_m = jnp.maximum(top0_m - tops_m, 0.0) + sun_m
+    return rho_r, rho_m, l_r, l_m
+
+
 def inscattering_quadrature(
     mu_view: Float[Array, " P"],
     cos_theta: Float[Array, " P"],
@@ -260,23 +380,24 @@ def inscattering_quadrature(
     is ``"chapman"`` (analytic, spherical), ``"quadrature"`` (nested, the
     reference) or ignored for plane-parallel (exact analytic). Directions below
     the horizon (``mu_view < 0``) return 0.
+
+    The node loop is written with the pixel axis innermost
+    (``(B, n, P)`` -> sum over ``n``) so XLA vectorises over pixels, not over
+    the 3 bands.
     """
-    nodes = view_nodes(
+    make_nodes = view_nodes if (spherical and sun_path == "quadrature") else view_nodes_node_major
+    nodes = make_nodes(
         mu_view, cos_theta, mu_sun, height_r, n_nodes, spherical, jnp.min(ext_r), jnp.min(ext_m), height_m
     )
-    rho_r = jnp.exp(-nodes.h / height_r)
-    rho_m = jnp.exp(-nodes.h / height_m)
-    l_r = _view_optical_length(nodes, mu_view, height_r, spherical, sun_path, n_sun) + _sun_optical_length(
-        nodes, height_r, spherical, sun_path, n_sun
-    )
-    l_m = _view_optical_length(nodes, mu_view, height_m, spherical, sun_path, n_sun) + _sun_optical_length(
-        nodes, height_m, spherical, sun_path, n_sun
-    )
-    tau = l_r[..., None] * ext_r + l_m[..., None] * ext_m  # (P, n, B)
+    rho_r, rho_m, l_r, l_m = _path_lengths(nodes, mu_view, height_r, height_m, spherical, sun_path, n_sun)
+    w = nodes.w if make_nodes is view_nodes_node_major else nodes.w.T
+    wr = rho_r * w
+    wm = rho_m * w
+    tau = ext_r[:, None, None] * l_r + ext_m[:, None, None] * l_m  # (B, n, P)
     if extra_sun_tau is not None:
-        tau = tau + extra_sun_tau
-    trans = jnp.exp(-jnp.minimum(tau, 80.0))
-    src_r = (rho_r * nodes.w)[..., None] * trans
-    src_m = (rho_m * nodes.w)[..., None] * trans
-    out = jnp.sum(src_r, axis=1) * sca_r * phase_r[:, None] + jnp.sum(src_m, axis=1) * sca_m * phase_m[:, None]
+        tau = tau + jnp.transpose(extra_sun_tau, (2, 1, 0))
+    trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)  # (n, B, P)
+    sum_r = _sum_leading(wr[:, None, :] * trans)  # (B, P)
+    sum_m = _sum_leading(wm[:, None, :] * trans)
+    out = (sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m).T
     return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)

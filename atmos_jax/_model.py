@@ -158,6 +158,11 @@ def _channel_weights(model: Model):
     return color_weights(model.band_wavelengths_nm, model.spectral, model.camera, model.solar)
 
 
+def _float_dtype(x):
+    """The floating dtype of ``x`` (float32 stays float32 under x64), else the default float."""
+    return x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
+
+
 def _solar_factor(model: Model, dtype):
     if model.spectral == "spectrum" and model.solar == "astm-g173":
         from ._spectral import solar_spectrum
@@ -215,7 +220,7 @@ def sky_spectral_radiance(
     irradiance (before any solar spectrum or colour weighting).
     """
     view_dirs = jnp.asarray(view_dirs)
-    dtype = jnp.result_type(view_dirs.dtype, float)
+    dtype = _float_dtype(view_dirs)
     sun_dir = jnp.asarray(sun_dir, dtype)
     batch = view_dirs.shape[:-1]
     v = view_dirs.reshape(-1, 3).astype(dtype)
@@ -319,7 +324,7 @@ def transmittance(
         True
     """
     sun_dir = jnp.asarray(sun_dir)
-    dtype = jnp.result_type(sun_dir.dtype, float)
+    dtype = _float_dtype(sun_dir)
     params = params.astype(dtype)
     wl = jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
     _, _, ext_r, ext_m = _coefficients(params, model, wl)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import erfcx
+from jax.scipy.special import erfcx as _jax_erfcx
 from jaxtyping import Array, ArrayLike, Float
 
 from ._geometry import altitude_from_radius, ray_length_to_top
@@ -20,6 +20,8 @@ __all__ = [
     "optical_mass",
     "optical_length",
     "chapman_function",
+    "chapman_from_p",
+    "erfcx",
     "optical_length_exponential_plane_parallel",
     "optical_length_to_top_plane_parallel",
     "optical_length_to_top_spherical",
@@ -87,15 +89,78 @@ def optical_length_exponential_plane_parallel(
     return jnp.exp(-h0 / scale_height) * s * one_minus_exp_over_x(s * jnp.asarray(mu) / scale_height)
 
 
+def erfcx(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """Scaled complementary error function ``exp(x^2) erfc(x)`` for ``x >= 0``.
+
+    ``jax.scipy.special.erfcx`` (jax 0.10) returns 0 for x in about [9.2, 9.4]
+    in float32 and float64; above x = 8 this uses the asymptotic series
+    ``(1 - 1/(2x^2) + 3/(4x^4) - 15/(8x^6) + 105/(16x^8)) / (x sqrt(pi))``
+    (truncation error < 3e-8 there) and ``jax.scipy.special.erfcx`` below.
+    """
+    x = jnp.asarray(x)
+    big = x > 8.0
+    xb = jnp.where(big, x, 8.0)
+    i2 = 1.0 / (xb * xb)
+    series = (1.0 + i2 * (-0.5 + i2 * (0.75 + i2 * (-1.875 + i2 * 6.5625)))) / (xb * jnp.sqrt(jnp.pi))
+    return jnp.where(big, series, _jax_erfcx(jnp.where(big, 0.0, x)))
+
+
+#: Shepherd & Laframboise (1981) form of erfcx on [0, inf): with ``Y = (y - k) / (y + k)``,
+#: ``(1 + 2 y) erfcx(y)`` is a smooth function of ``Y`` on [-1, 1]. Monomial coefficients
+#: of least-squares fits (k = 2), shifted so ``Y = -1`` and ``Y = 1`` are exact (1 and
+#: 2/sqrt(pi)); relative error < 1.3e-7 (degree 10, float32) and < 1.2e-12 (degree 18, float64).
+_ERFCX_K = 2.0
+_ERFCX_POLY_F32 = (
+    1.2769783814338864, -0.09276302450484816, -0.16603109582356063, 0.16403583952827525,
+    -0.05421195688340811, -0.007942721366912774, 0.008689154502867686, 0.001043144075488855,
+    -0.0013957003178542613, -0.00018365418424685405, 0.00016080063582505404,
+)
+_ERFCX_POLY_F64 = (
+    1.276978381552534, -0.09276382659630221, -0.16603039756820837, 0.16405128067339203,
+    -0.054220002533076794, -0.008034026973757963, 0.00872267336931782, 0.0012714407519137064,
+    -0.0014569384099225161, -0.0004548217089459979, 0.0002068186814039072, 0.0001524109835359521,
+    -2.4852446301880217e-06, -3.88915990195503e-05, -1.2253785054480017e-05, 6.5440635981105675e-06,
+    4.413892563011502e-06, -5.260466577547509e-07, -6.26407170115106e-07,
+)
+
+
+def _erfcx_series(Y):
+    """``(1 + 2 y) erfcx(y)`` as a polynomial in ``Y = (y - 2) / (y + 2)`` (Horner)."""
+    coeffs = _ERFCX_POLY_F64 if Y.dtype == jnp.float64 else _ERFCX_POLY_F32
+    acc = jnp.full_like(Y, coeffs[-1])
+    for a in coeffs[-2::-1]:
+        acc = acc * Y + a
+    return acc
+
+
+def chapman_from_p(p: Float[ArrayLike, "..."], mu: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """:func:`chapman_function` from ``p = sqrt(2 (1 - mu^2) / x)`` and ``mu`` in [0, 1].
+
+    ``Ch = sqrt(pi) L(Y) / (p + 2 mu)``, ``Y = (mu - 2 p) / (mu + 2 p)``: two
+    divisions and a polynomial, no branch, no ``exp``/``erfc``. Callers that
+    evaluate Ch for several scale heights at the same radius share ``p``
+    (``p ∝ sqrt(H)``).
+    """
+    p = jnp.asarray(p)
+    mu = jnp.asarray(mu)
+    Y = (mu - _ERFCX_K * p) / (mu + _ERFCX_K * p)
+    return float(np.sqrt(np.pi)) * _erfcx_series(Y) / (p + 2.0 * mu)
+
+
 def chapman_function(x: Float[ArrayLike, "..."], mu: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     """Chapman grazing-incidence function ``Ch(x, mu)`` for ``mu >= 0`` (dimensionless).
 
     Second-order expansion of the ray's radius, ``r(s) ~ r + mu s + (1 - mu^2) s^2 / (2 r)``,
     integrated exactly: ``Ch = sqrt(pi x / (2 z)) erfcx(mu sqrt(x / (2 z)))`` with
-    ``z = 1 - mu^2`` and ``x = r / H``; exact at the zenith (``Ch = 1/mu`` as
-    ``z -> 0``, where an asymptotic series of ``erfcx`` takes over) and equal
-    to ``sqrt(pi x / 2)`` at the horizon (true value ``(1 + 1/(8x))`` times that).
-    ``benchmarks``/tests measure it against quadrature: < 2e-4 for air.
+    ``z = 1 - mu^2`` and ``x = r / H``; exact at the zenith (``Ch = 1/mu``) and
+    equal to ``sqrt(pi x / 2)`` at the horizon (true value ``(1 + 1/(8x))`` times
+    that). ``benchmarks``/tests measure it against quadrature: < 2e-4 for air.
+
+    ``erfcx`` is evaluated with a polynomial in ``Y = (y - 2) / (y + 2)``
+    (Shepherd & Laframboise 1981; relative error < 1.3e-7 in float32, 1.2e-12 in
+    float64), written in ``p = 1 / q = sqrt(2 z / x)`` so that the zenith
+    (``z = 0``) needs no asymptotic branch: ``Ch = sqrt(pi) L(Y) / (p + 2 mu)``.
+    About 10x cheaper than ``exp(y^2) erfc(y)``; gradients are finite everywhere.
 
     Example:
         >>> round(float(chapman_function(800.0, 1.0)), 6)
@@ -103,16 +168,9 @@ def chapman_function(x: Float[ArrayLike, "..."], mu: Float[ArrayLike, "..."]) ->
     """
     x = jnp.asarray(x)
     mu = jnp.maximum(jnp.asarray(mu), 0.0)
-    z = jnp.maximum(1.0 - mu * mu, 0.0)
-    # y^2 = mu^2 x / (2 z); use the series where y > 30 (or z == 0)
-    big = mu * mu * x > 1800.0 * z
-    zs = jnp.where(big, 1.0, z)
-    q = jnp.sqrt(0.5 * x / zs)
-    direct = jnp.sqrt(jnp.pi) * q * erfcx(mu * q)
-    mus = jnp.where(big, mu, 1.0)
-    inv2y2 = z / (x * mus * mus)  # 1 / (2 y^2)
-    series = (1.0 - inv2y2 + 3.0 * inv2y2**2 - 15.0 * inv2y2**3) / mus
-    return jnp.where(big, series, direct)
+    tiny = 1e-30 if jnp.result_type(x, mu) == jnp.float64 else 1e-20
+    p = jnp.sqrt(jnp.maximum(2.0 * (1.0 - mu) * (1.0 + mu) / x, tiny))
+    return chapman_from_p(p, mu)
 
 
 def optical_length_to_top_spherical(
@@ -131,14 +189,17 @@ def optical_length_to_top_spherical(
     amu = jnp.abs(mu)
     h = r - earth_radius
     l_abs = H * jnp.exp(-h / H) * chapman_function(r / H, amu)
-    r_t = r * safe_sqrt(1.0 - mu * mu)
+    down = mu < 0
+    # double where: the downward branch only ever sees mu < 0 (finite gradients for mu >= 0)
+    mu_d = jnp.where(down, mu, -0.5)
+    r_t = r * jnp.sqrt(1.0 - mu_d * mu_d)
     h_t = r_t - earth_radius
     # density at the tangent point, capped so exp stays finite below ground
     expo = jnp.minimum(-h_t / H, 50.0)
     l_t = H * jnp.exp(expo) * jnp.sqrt(0.5 * jnp.pi * r_t / H)
-    down = 2.0 * l_t - l_abs
-    hits_ground = (mu < 0) & (r_t < earth_radius)
-    return jnp.where(mu >= 0, l_abs, jnp.where(hits_ground, H * jnp.exp(50.0), down))
+    l_down = 2.0 * l_t - l_abs
+    hits_ground = down & (r_t < earth_radius)
+    return jnp.where(down, jnp.where(hits_ground, H * jnp.exp(50.0), l_down), l_abs)
 
 
 def optical_length_to_top_plane_parallel(
