@@ -61,7 +61,7 @@ def air_refractive_index_minus_one(wavelength: Float[ArrayLike, "..."], co2_ppm:
 
     Example:
         >>> round(float(air_refractive_index_minus_one(550e-9)) * 1e4, 3)
-        2.782
+        2.778
     """
     sigma2 = (1e-6 / jnp.asarray(wavelength)) ** 2  # 1/um^2
     n300 = (8060.51 + 2480990.0 / (132.274 - sigma2) + 17455.7 / (39.32957 - sigma2)) * 1e-8

@@ -39,7 +39,7 @@ def sun_direction(zenith_deg: Float[ArrayLike, ""], azimuth_deg: Float[ArrayLike
     """Unit vector toward the sun from its zenith and azimuth in degrees.
 
     Example:
-        >>> [round(float(x), 6) for x in sun_direction(90.0, 90.0)]  # on the eastern horizon
+        >>> [round(float(x), 6) + 0.0 for x in sun_direction(90.0, 90.0)]  # on the eastern horizon
         [1.0, 0.0, 0.0]
     """
     return direction_from_angles(jnp.deg2rad(jnp.asarray(zenith_deg, float)), jnp.deg2rad(jnp.asarray(azimuth_deg, float)))
