@@ -315,10 +315,10 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
         cu = b_t * top[..., N:] + a_t * bot[..., N:]
         flux = 2.0 * jnp.einsum("i,bi->b", wmu, prev[:, 0, -1, :N])  # (A/pi) 2 pi sum w mu I
         new = transport(cd, cu, albedo * flux[:, None] * mode0[None, :])
-        norm = jnp.sqrt(jnp.sum(new * new, axis=(2, 3)))
-        return (total + new, new, norm), norm / jnp.maximum(norm_prev, 1e-30)
+        norm = safe_sqrt(jnp.sum(new * new, axis=(2, 3)))
+        return (total + new, new, norm), safe_div(norm, norm_prev, 0.0)
 
-    norm1 = jnp.sqrt(jnp.sum(I1 * I1, axis=(2, 3)))
+    norm1 = safe_sqrt(jnp.sum(I1 * I1, axis=(2, 3)))
     (total, last, _), ratios = jax.lax.scan(step, (I1, I1, norm1), None, length=cfg.n_orders - 1)
     if cfg.n_orders > 1:
         r = jnp.clip(ratios[-1], 0.0, 0.95)
