@@ -108,6 +108,27 @@ def image_outputs(result, force: bool):
     return write
 
 
+def _precheck(img, scene, a) -> None:
+    """Validate geometry and mask before any progress output (bad input: one line only)."""
+    from atmos_jax._camera import camera_from_dict
+
+    from .._errors import InputError
+    from .._io_image import read_mask, validate_image
+    from .._parameters import parse_free
+
+    if a.free is not None:
+        parse_free(a.free)
+    if scene.camera is None:
+        raise InputError("no camera geometry is given for the image",
+                         'add a "camera" block to the scene file, or give --camera and its flags')
+    try:
+        camera_from_dict(scene.camera)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    mask_path = a.mask if a.mask is not None else scene.mask
+    validate_image(img, read_mask(mask_path, img.shape) if mask_path is not None else None)
+
+
 def main(argv=None) -> int:
     """Entry point of ``atmos-fit image``."""
     return run_guarded(_main, argv)
@@ -127,6 +148,7 @@ def _main(argv) -> int:
     img_probe = read_image(a.path)
     scene = load_scene(a.scene, _overrides(a, img_probe.shape))
     img = img_probe if scene.color_encoding in (None, img_probe.encoding) else read_image(a.path, scene.color_encoding)
+    _precheck(img, scene, a)
     noise = NoiseModel(kind=a.noise, rel=a.rel_noise)
     progress(f"fitting {a.path} ({img.shape[1]}x{img.shape[0]}, budget {a.max_pixels} pixels; the first fit "
              "compiles, ~30 s) ...")

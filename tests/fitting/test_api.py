@@ -1,0 +1,72 @@
+"""API level: spectra round trip, AERONET Haifa end to end, float64 guard, model choice."""
+
+import datetime as dt
+
+import jax
+import numpy as np
+import pytest
+
+import atmos_jax as aj
+from fitting._api import fit_aeronet, fit_spectra
+from fitting._errors import InputError
+from fitting._io_spectra import SkySpectra
+from fitting._observation import choose_model
+from fitting._parameters import aod_per_unit_c
+from fitting._scene import load_scene
+
+WL = (440.0, 500.0, 675.0, 870.0)
+
+
+def test_spectra_round_trip_absolute_units():
+    truth = {"v": 3.1, "g": 0.72}
+    truth["c"] = 0.25 / float(aod_per_unit_c(truth["v"], 0.6777))
+    sc = load_scene(overrides={"sun": {"zenith_deg": 45.0, "azimuth_deg": 180.0},
+                               "radiance_units": "W m-2 sr-1 nm-1"})
+    zen, az = np.meshgrid([10.0, 30.0, 45.0, 60.0, 75.0], [150.0, 170.0, 200.0, 240.0, 300.0, 0.0, 90.0])
+    zen, az = zen.ravel(), az.ravel()
+    model = choose_model("fast").replace(spectral="spectrum", wavelengths_nm=WL)
+    dirs = aj.direction_from_angles(np.radians(zen), np.radians(az))
+    rad = np.asarray(aj.sky_radiance(dirs, aj.sun_direction(45.0, 180.0), aj.Params(**truth), model))
+    rad = rad * aj.solar_irradiance_at(WL, 10.0)[None, :]  # no date: Earth-Sun factor 1
+    rng = np.random.default_rng(5)
+    sigma = 0.03 * rad
+    noisy = rad + sigma * rng.standard_normal(rad.shape)
+    sp = SkySpectra(np.tile(WL, zen.size), np.repeat(zen, 4), np.repeat(az, 4), noisy.ravel(), sigma.ravel())
+    res = fit_spectra(sp, sc, model=choose_model("fast"))
+    assert res.status == "converged" and res.free == ("c", "v", "g")
+    assert not res.diagnostics.covariance_scaled  # sigma given: calibrated
+    for name in ("c", "v", "g"):
+        v, s = res.diagnostics.values[name], res.diagnostics.std[name]
+        assert abs(v - truth[name]) < 3.5 * s, (name, v, s, truth[name])
+
+
+def test_float64_is_required():
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(RuntimeError, match="float64"):
+            fit_spectra("x.csv", None)
+    finally:
+        jax.config.update("jax_enable_x64", True)
+
+
+def test_choose_model_names_and_json():
+    assert choose_model("auto").nodes == 8
+    assert choose_model('{"nodes": 5}').nodes == 5
+    with pytest.raises(InputError):
+        choose_model('{"nodes": "many"')
+    with pytest.raises(InputError):
+        choose_model('{"geometry": "flat-earth"}')
+
+
+def test_aeronet_haifa_sequence_end_to_end(shared_dir):
+    path = (shared_dir / "data/external/aeronet-technion-haifa/data/aeronet/2017_09/"
+            "170901_170930_Technion_Haifa_IL.alm")
+    (res,) = fit_aeronet(path, "2017-09-05T05:46:19Z", model=choose_model("fast"))
+    assert res.status == "converged"
+    ref = res.reference
+    assert ref["available"] and ref["alpha440_870"] == pytest.approx(1.027814)
+    d = res.to_dict()
+    assert d["reference"]["ours"]["aod440"]["value"] > 0
+    assert d["observation"]["sequence_start"].startswith("2017-09-05T05:46:19")
+    assert len(d["observation"]["wavelengths_nm"]) == 6
+    assert dt.datetime.fromisoformat(ref["time"]).hour == 5

@@ -1,0 +1,101 @@
+"""atmos-fit end to end on tiny inputs, every bad input (one line, exit 2, nothing written), --help speed."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from atmos_jax._image_io import write_exr, write_png_srgb
+from fitting.cli import main
+
+from ._synthetic import CAMERAS, SUN, noisy_sky
+
+FAST = ["--model", "fast", "--max-pixels", "384"]
+
+
+@pytest.fixture(autouse=True)
+def _no_persistent_cache(monkeypatch):
+    monkeypatch.setenv("ATMOS_JAX_CACHE", "none")
+
+
+@pytest.fixture()
+def tiny(tmp_path):
+    img = tmp_path / "sky.exr"
+    write_exr(img, noisy_sky("fisheye", 41).pixels)
+    sc = tmp_path / "scene.json"
+    sc.write_text(json.dumps({"sun": SUN, "camera": CAMERAS["fisheye"]}))
+    return tmp_path, img, sc
+
+
+def test_image_end_to_end(tiny, capsys):
+    d, img, sc = tiny
+    out = d / "out"
+    assert main(["image", str(img), "--scene", str(sc), "--out", str(out), *FAST]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"result.json", "fitted.exr", "residual.exr", "residual.png", "observed_vs_fitted.png"} <= names
+    r = json.loads((out / "result.json").read_text())
+    assert r["status"] == "converged" and r["observation"]["max_pixels"] == 384
+    assert str(img) in r["provenance"]["inputs"]
+    # existing output folder is kept without --force ...
+    assert main(["image", str(img), "--scene", str(sc), "--out", str(out), *FAST]) == 2
+    assert "not empty" in capsys.readouterr().err
+    # ... and overwritten with it; flags override the scene (sun given on the command line)
+    assert main(["image", str(img), "--scene", str(sc), "--out", str(out), "--force", "--sun-zenith", "50",
+                 "--sun-azimuth", "135", *FAST]) == 0
+
+
+def _bad(args, capsys, out):
+    rc = main(args + ["--out", str(out), *FAST])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith("atmos-fit: error:") and "fix:" in err, err
+    assert "Traceback" not in err
+    assert not out.exists()
+    return err
+
+
+def test_bad_inputs(tiny, capsys):
+    d, img, sc = tiny
+    out = d / "never"
+    assert "does not exist" in _bad(["image", str(d / "nope.exr"), "--scene", str(sc)], capsys, out)
+    corrupt = d / "corrupt.exr"
+    corrupt.write_bytes(b"not an exr at all")
+    _bad(["image", str(corrupt), "--scene", str(sc)], capsys, out)
+    odd = d / "sky.bmpx"
+    odd.write_bytes(b"x")
+    assert "unsupported" in _bad(["image", str(odd), "--scene", str(sc)], capsys, out)
+    small = d / "small_mask.png"
+    write_png_srgb(small, np.ones((8, 8, 3)))
+    assert "mask" in _bad(["image", str(img), "--scene", str(sc), "--mask", str(small)], capsys, out)
+    empty = d / "empty_mask.png"
+    write_png_srgb(empty, np.zeros((32, 32, 3)))
+    assert "no pixel" in _bad(["image", str(img), "--scene", str(sc), "--mask", str(empty)], capsys, out)
+    sat = d / "saturated.png"
+    write_png_srgb(sat, np.ones((32, 32, 3)) * 2.0)
+    assert "saturated" in _bad(["image", str(sat), "--scene", str(sc)], capsys, out)
+    nan = d / "nan.exr"
+    write_exr(nan, np.full((32, 32, 3), np.nan))
+    assert "finite" in _bad(["image", str(nan), "--scene", str(sc)], capsys, out)
+    below = d / "below.json"
+    below.write_text(json.dumps({"sun": {"zenith_deg": 95, "azimuth_deg": 10}, "camera": CAMERAS["fisheye"]}))
+    assert "below the horizon" in _bad(["image", str(img), "--scene", str(below)], capsys, out)
+    nocam = d / "nocam.json"
+    nocam.write_text(json.dumps({"sun": SUN}))
+    assert "camera" in _bad(["image", str(img), "--scene", str(nocam)], capsys, out)
+    assert "sun" in _bad(["image", str(img), "--camera", "fisheye-equidistant"], capsys, out)
+    assert "unknown parameter" in _bad(["image", str(img), "--scene", str(sc), "--free", "c,tau"], capsys, out)
+    assert "unknown command" in _bad(["imaeg", str(img)], capsys, out)
+    assert _bad(["image", str(img), "--scene", str(sc), "--solver", "newton"], capsys, out)
+
+
+@pytest.mark.parametrize("command", [[], ["image"], ["spectrum"], ["aeronet"], ["demo"]])
+def test_help_is_quick(command):
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "fitting.cli", *command, "--help"], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "usage" in p.stdout.lower()
+    assert time.perf_counter() - t < 5.0
