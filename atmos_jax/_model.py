@@ -113,6 +113,21 @@ class Model:
         if self.integration == "closed-form" and (self.density != "constant" or self.geometry != "plane-parallel"):
             raise ValueError("integration='closed-form' needs density='constant' and geometry='plane-parallel'")
 
+    @classmethod
+    def auto(cls, scene, tolerance: float = 0.01, base: "Model | None" = None, *, return_info: bool = False, **kwargs):
+        """The cheapest configuration meeting ``tolerance`` on ``scene`` (see ``atmos_jax._auto.choose_model``).
+
+        ``scene``: dict/object with ``sun_dir`` (or ``sun_zenith_deg``/``sun_azimuth_deg``),
+        ``view_dirs`` (or a ``camera``) and optionally ``params``. ``base`` keeps
+        the physics (spectral mode, phases); only geometry and node count are
+        chosen. Returns the ``Model``, or ``(Model, info)`` with
+        ``return_info=True`` (``info["error_max"]``, ``["error_rms"]``, ``["candidates"]``).
+        """
+        from ._auto import choose_model
+
+        model, info = choose_model(scene, tolerance, cls() if base is None else base, **kwargs)
+        return (model, info) if return_info else model
+
     def replace(self, **changes) -> "Model":
         """A copy with the given fields changed."""
         return dataclasses.replace(self, **changes)
