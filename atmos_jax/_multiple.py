@@ -40,9 +40,8 @@ heights (other heights are integrated correctly but less finely);
 ozone multiplies the result by the sun-path ozone transmittance. The sun below
 the horizon fades the term linearly to 0 at ``mu0 = -0.02``.
 
-Cost (per band, ``M`` modes, ``N`` streams, ``n`` layers, ``K`` orders):
-``O(K M n^2 N + K M n N L)`` for the field plus ``O(M)`` per pixel for the
-interpolation; see ``benchmarks/results/validation.md`` for timings.
+Cost per band: ``O(K M N n (n + L))`` for the field (``K`` orders, ``M`` modes, ``N``
+streams, ``n`` layers) plus ``O(M)`` per pixel; timings in ``benchmarks/results/validation.md``.
 
 Example:
     >>> import jax.numpy as jnp
@@ -93,14 +92,9 @@ class SOSConfig:
     n_out: int = 46
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"SOSConfig.{f.name} must be a positive int, got {v!r}")
-        if self.n_modes > 2 * self.n_streams:
-            raise ValueError("SOSConfig.n_modes must be <= 2 n_streams")
-        if self.n_out < 2:
-            raise ValueError("SOSConfig.n_out must be >= 2")
+        bad = [f.name for f in dataclasses.fields(self) if not isinstance(getattr(self, f.name), int) or getattr(self, f.name) < 1]
+        if bad or self.n_modes > 2 * self.n_streams or self.n_out < 2:
+            raise ValueError(f"SOSConfig needs positive ints, n_modes <= 2 n_streams, n_out >= 2: {self}")
 
 
 #: Named configurations of ``Model.multiple_scattering``.
