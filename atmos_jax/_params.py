@@ -126,8 +126,21 @@ def angstrom_exponent(params: Params) -> Float[Array, ""]:
 
 
 def turbidity(params: Params) -> Float[Array, ""]:
-    """Preetham turbidity from ``c``: ``T = (c 1e16 + 0.6510) / 0.6544`` (dimensionless)."""
-    return turbidity_from_concentration(params.c)
+    """Preetham turbidity with the same aerosol optical depth at 550 nm (dimensionless).
+
+    Preetham's relation ``T = (c 1e16 + 0.6510) / 0.6544`` holds for v = 4; for
+    other Junge exponents ``c`` means a different amount of aerosol (eq. 12
+    scales as ``(2 pi / lambda)^(v-2) 0.01^(v-3)``), so ``c`` is first mapped to
+    the v = 4 concentration with the same AOD(550). At v = 4 this is exactly
+    Preetham's relation.
+
+    Example:
+        >>> round(float(turbidity(Params.from_turbidity(3.0))), 6)
+        3.0
+    """
+    v4 = params.replace(v=4.0)
+    ratio = mie_coefficient(550e-9, 1.0, params.v, params.K) / mie_coefficient(550e-9, 1.0, v4.v, params.K)
+    return turbidity_from_concentration(params.c * ratio)
 
 
 def rayleigh_optical_depth(

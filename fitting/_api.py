@@ -56,7 +56,8 @@ def require_float64() -> None:
 
 def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=None, start=None, solver="lm",
                     multistart: int = 0, max_steps: int = 100, fixed_reason: str = _WHY_FIXED_SPECTRA,
-                    notes=(), observation_facts=None, inputs=None, argv=None) -> FitResult:
+                    notes=(), observation_facts=None, inputs=None, argv=None,
+                    noise_from_model: NoiseModel | None = None) -> FitResult:
     """Fit any :class:`Observation` (the common core of the ``fit_*`` functions).
 
     Args:
@@ -67,6 +68,8 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
         start: starting values {name: value} (default ``DEFAULT_START``).
         solver: ``lm``, ``dogleg``, ``gauss-newton`` or ``bfgs``.
         multistart: extra random starts drawn from the prior box (lowest cost wins).
+        noise_from_model: re-solve once with ``sigma`` from this noise model applied
+            to the fitted values (for noise models evaluated on the data).
     """
     require_float64()
     t0 = time.perf_counter()
@@ -78,6 +81,14 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     theta0 = fp.theta_from_values(start_all)
     starts = fp.random_starts(multistart, seed=1) if multistart else None
     sol = solve(args, theta0, solver, max_steps=max_steps, starts=starts)
+    if noise_from_model is not None and sol.success:
+        # Weights from the noisy data bias the fit (downward fluctuations weigh more); re-solve once with
+        # sigma from the fitted values. Same shapes: the compiled solver is reused.
+        obs = _reweighted(obs, sol.theta, args, noise_from_model)
+        args = make_args(obs, fp, model, fixed_all)
+        sol = solve(args, sol.theta, solver, max_steps=max_steps)
+        notes = list(notes) + ["noise sigma recomputed from the fitted values and the fit repeated once "
+                               "(weights from noisy data would bias the exposure)"]
     diag = diagnose(args, sol.theta, sol.cost, sigma_calibrated=info.sigma_calibrated, status=sol.status)
     fitted = diag.fitted[: info.n_rows_used]
     observed = np.asarray(obs.observed)[: info.n_rows_used]
@@ -94,6 +105,19 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
                      fixed_reason=fixed_reason, diagnostics=diag, observation=facts, theta=sol.theta,
                      notes=list(notes) + list(info.notes), provenance=provenance(inputs, argv), fitted=fitted,
                      observed=observed, args=args, info=info)
+
+
+def _reweighted(obs, theta, args, noise: NoiseModel):
+    """``obs`` with ``sigma`` recomputed from the fitted values ``E * model`` (padding rows keep sigma 1)."""
+    import equinox as eqx
+
+    from ._least_squares import predicted_radiance, profiled_exposure
+
+    pred = predicted_radiance(theta, args)
+    fitted = np.asarray(profiled_exposure(pred, obs)[None, :] * pred)
+    used = np.asarray(obs.weight) > 0
+    sigma = np.where(used, noise.sigma(fitted, used), 1.0)
+    return eqx.tree_at(lambda o: o.sigma, obs, jnp.asarray(sigma, obs.sigma.dtype))
 
 
 def image_model(base, color_space: str = "linear-srgb", color_camera: str | None = None):
@@ -182,7 +206,8 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
              "scene": sc.to_dict(), "color_space": sc.color_space}
     res = fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
                           multistart=multistart, max_steps=max_steps, fixed_reason=_WHY_FIXED_IMAGE, notes=notes,
-                          observation_facts=facts, inputs=inputs, argv=argv)
+                          observation_facts=facts, inputs=inputs, argv=argv,
+                          noise_from_model=noise)
     res.extra = {"camera": camera, "sun_dir": _sun_vector(sc), "image": img, "scene": sc}
     return res
 

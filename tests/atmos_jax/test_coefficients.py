@@ -91,3 +91,11 @@ def test_rayleigh_float32_precision_uses_n_minus_1():
     b32 = aj.rayleigh_coefficient(jnp.float32(550e-9), jnp.float32(3e-4), 2.545e25, jnp.float32(0.035))
     b64 = aj.rayleigh_coefficient(550e-9, 3e-4, 2.545e25, 0.035)
     assert float(b32) == pytest.approx(float(b64), rel=1e-5)
+
+
+def test_turbidity_is_the_v4_turbidity_with_the_same_aod():
+    p = aj.Params(c=4.8e-13, v=3.3)
+    t = float(aj.turbidity(p))
+    same = aj.Params.from_turbidity(t)
+    assert float(aj.aerosol_optical_depth(same, 550e-9)) == pytest.approx(float(aj.aerosol_optical_depth(p, 550e-9)), rel=1e-9)
+    assert 2.0 < t < 4.0
