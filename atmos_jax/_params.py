@@ -78,14 +78,20 @@ class Params(eqx.Module):
 
     @classmethod
     def from_turbidity(cls, turbidity: float, **kwargs) -> "Params":
-        """Parameters with ``c`` set from Preetham's turbidity (other fields as given)."""
-        return cls(c=concentration_from_turbidity(turbidity), **kwargs)
+        """Parameters with the aerosol amount of Preetham's turbidity (other fields as given).
+
+        For v = 4 this is ``c = (0.6544 T - 0.6510) 1e-16``; for another ``v`` the
+        concentration giving the same AOD(550) (see :func:`turbidity`).
+        """
+        p = cls(c=0.0, **kwargs)
+        ratio = mie_coefficient(550e-9, 1.0, 4.0, p.K) / mie_coefficient(550e-9, 1.0, p.v, p.K)
+        return p.replace(c=concentration_from_turbidity(turbidity) * ratio)
 
     @classmethod
     def seed(cls, turbidity: float = 3.0, **kwargs) -> "Params":
         """The seed's defaults: p_n = 0.035 (use with ``Model(rayleigh="seed")``)."""
         kwargs.setdefault("p_n", 0.035)
-        return cls(c=concentration_from_turbidity(turbidity), **kwargs)
+        return cls.from_turbidity(turbidity, **kwargs)
 
     def replace(self, **changes) -> "Params":
         """A copy with the named fields replaced."""
