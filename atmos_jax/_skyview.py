@@ -1,0 +1,181 @@
+"""Precomputed sky-view table: single-scattered radiance on a (view zenith, relative azimuth) grid.
+
+For a fixed sun and parameters the in-scattered radiance factors as
+
+``L_c(v) = P_R(theta) A_R,c(mu_v, phi) + P_M(theta) A_M,c(mu_v, phi)``,
+
+with ``theta`` the scattering angle, ``phi`` the azimuth relative to the sun
+and ``A_i`` the phase-free path integrals (band sums already weighted into the
+output channels; the phase functions do not depend on wavelength). The ``A``
+are smooth even functions of ``phi``, so they are tabulated on a grid uniform
+in ``u = sqrt(mu_v)`` (nodes crowd the horizon, where the path integrals turn
+fastest) and in ``c = cos(phi)``, and interpolated bilinearly; the phase
+functions, which carry the aerosol forward peak around the sun, are evaluated
+exactly per pixel. Building the table is one forward-model call on
+``n_zenith x n_azimuth`` directions (at ``table_nodes`` view nodes, more than a
+direct render would afford); a lookup costs a few multiply-adds and four
+gathers per pixel.
+
+Limitations: single scattering (``multiple_scattering`` must be ``"none"``),
+phase functions evaluated with the table's parameters (rebuild the table when
+``params`` change; the table build is differentiable).
+
+Example:
+    >>> import jax.numpy as jnp
+    >>> from atmos_jax import Model, Params, sun_direction
+    >>> table = build_skyview(sun_direction(60.0, 180.0), Params(), Model())
+    >>> skyview_radiance(table, jnp.array([[0.0, 0.0, 1.0]])).shape
+    (1, 3)
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview"]
+
+
+class SkyViewTable(eqx.Module):
+    """Tabulated phase-free path integrals for one sun and one parameter set.
+
+    Attributes:
+        a_r, a_m: ``(n_zenith, n_azimuth, C)`` Rayleigh and aerosol factors (per channel).
+        sun_dir: (3,) unit vector toward the sun.
+        params: the ``Params`` used (the phase functions need ``p_n``, ``g``).
+        model: the static ``Model`` (phase function choices, channels).
+    """
+
+    a_r: Float[Array, "nz na C"]
+    a_m: Float[Array, "nz na C"]
+    sun_dir: Float[Array, "3"]
+    params: object
+    model: object = eqx.field(static=True)
+
+
+def _grid(n_zenith: int, n_azimuth: int, dtype):
+    u = jnp.linspace(0.0, 1.0, n_zenith, dtype=dtype)  # u = sqrt(mu)
+    c = jnp.linspace(-1.0, 1.0, n_azimuth, dtype=dtype)  # cos(relative azimuth)
+    return u, c
+
+
+def _sun_frame(sun_dir):
+    """Horizontal unit vector toward the sun's azimuth (x east, y north) and its perpendicular."""
+    sh = sun_dir[:2]
+    n = jnp.sqrt(jnp.sum(sh * sh))
+    ok = n > 1e-9
+    e = jnp.where(ok, sh / jnp.where(ok, n, 1.0), jnp.array([0.0, 1.0], sun_dir.dtype))
+    return e, jnp.stack([-e[1], e[0]])
+
+
+def _phase_free(view_dirs, sun_dir, params, model):
+    """(A_R, A_M) per direction and channel: the sums of ``inscattering_quadrature`` without phases."""
+    from ._integrate import HORIZON_TOLERANCE, _path_lengths, _sum_leading, view_nodes_node_major
+    from ._model import _coefficients, _ozone_airmass, _ozone_tau, _solar_factor
+
+    dtype = view_dirs.dtype
+    wl = jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
+    sca_r, sca_m, ext_r, ext_m = _coefficients(params, model, wl)
+    mu_v = view_dirs[:, 2]
+    cos_t = jnp.clip(view_dirs @ sun_dir, -1.0, 1.0)
+    hr, hm = params.rayleigh_scale_height, params.aerosol_scale_height
+    spherical = model.geometry == "spherical"
+    nodes = view_nodes_node_major(mu_v, cos_t, sun_dir[2], hr, model.nodes, spherical, jnp.min(ext_r),
+                                  jnp.min(ext_m), hm)
+    rho_r, rho_m, l_r, l_m = _path_lengths(nodes, mu_v, hr, hm, spherical, "chapman", model.sun_nodes)
+    tau = ext_r[:, None, None] * l_r + ext_m[:, None, None] * l_m
+    trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)
+    a_r = (_sum_leading((rho_r * nodes.w)[:, None, :] * trans) * sca_r[:, None]).T  # (P, B)
+    a_m = (_sum_leading((rho_m * nodes.w)[:, None, :] * trans) * sca_m[:, None]).T
+    band = jnp.ones_like(wl)
+    tau_o3 = _ozone_tau(params, model, dtype)
+    if tau_o3 is not None:
+        band = band * jnp.exp(-tau_o3 * _ozone_airmass(sun_dir[2], model.geometry))
+    solar = _solar_factor(model, dtype)
+    if solar is not None:
+        band = band * solar
+    weights = model.channel_weights()
+    above = (mu_v >= -HORIZON_TOLERANCE)[:, None]
+    a_r, a_m = jnp.where(above, a_r * band, 0.0), jnp.where(above, a_m * band, 0.0)
+    if weights is not None:
+        w = jnp.asarray(weights.T, dtype)
+        a_r, a_m = a_r @ w, a_m @ w
+    return a_r, a_m
+
+
+def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int = 64,
+                  table_nodes: int | None = 16) -> SkyViewTable:
+    """Tabulate ``A_R``, ``A_M`` for ``sun_dir`` and ``params`` (jit-able; differentiable).
+
+    Args:
+        sun_dir: (3,) unit vector toward the sun; its dtype sets the table's.
+        params, model: as for ``sky_radiance`` (``model.nodes`` is replaced by
+            ``table_nodes`` unless that is None; ``integration`` must be quadrature).
+        n_zenith: grid points in ``sqrt(mu_view)`` over [0, 1].
+        n_azimuth: grid points in ``cos(phi)`` over [-1, 1].
+    """
+    if model.multiple_scattering != "none":
+        raise NotImplementedError("the sky-view table holds single scattering only")
+    if model.integration != "quadrature":
+        raise NotImplementedError("the sky-view table needs integration='quadrature'")
+    if table_nodes is not None:
+        model = model.replace(nodes=int(table_nodes))
+    sun_dir = jnp.asarray(sun_dir)
+    dtype = sun_dir.dtype if jnp.issubdtype(sun_dir.dtype, jnp.floating) else jnp.result_type(float)
+    sun_dir = sun_dir.astype(dtype)
+    params = params.astype(dtype)
+    u, c = _grid(n_zenith, n_azimuth, dtype)
+    e, f = _sun_frame(sun_dir)
+    mu = u * u
+    sin_z = jnp.sqrt(jnp.maximum(1.0 - mu * mu, 0.0))
+    s_phi = jnp.sqrt(jnp.maximum(1.0 - c * c, 0.0))
+    horiz = c[None, :, None] * e + s_phi[None, :, None] * f  # (1, na, 2)
+    d = jnp.concatenate([sin_z[:, None, None] * horiz, jnp.broadcast_to(mu[:, None, None], (n_zenith, n_azimuth, 1))],
+                        axis=-1).reshape(-1, 3)
+    a_r, a_m = _phase_free(d, sun_dir, params, model)
+    shape = (n_zenith, n_azimuth, a_r.shape[-1])
+    return SkyViewTable(a_r.reshape(shape), a_m.reshape(shape), sun_dir, params, model)
+
+
+def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
+    """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions."""
+    from ._model import _phases
+
+    view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
+    batch = view_dirs.shape[:-1]
+    v = view_dirs.reshape(-1, 3)
+    nz, na, C = table.a_r.shape
+    e, _ = _sun_frame(table.sun_dir)
+    mu = v[:, 2]
+    hx, hy = v[:, 0], v[:, 1]
+    hn = jnp.sqrt(hx * hx + hy * hy)
+    cphi = jnp.where(hn > 1e-9, (hx * e[0] + hy * e[1]) / jnp.maximum(hn, 1e-9), 1.0)
+    fu = jnp.sqrt(jnp.clip(mu, 0.0, 1.0)) * (nz - 1)
+    fc = (jnp.clip(cphi, -1.0, 1.0) + 1.0) * (0.5 * (na - 1))
+    iu = jnp.clip(jnp.floor(fu), 0, nz - 2).astype(jnp.int32)
+    ic = jnp.clip(jnp.floor(fc), 0, na - 2).astype(jnp.int32)
+    tu = (fu - iu)[:, None]
+    tc = (fc - ic)[:, None]
+    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
+    k = iu * na + ic
+    g00, g01, g10, g11 = both[k], both[k + 1], both[k + na], both[k + na + 1]
+    a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
+    cos_t = jnp.clip(v @ table.sun_dir, -1.0, 1.0)
+    pr, pm = _phases(cos_t, table.params, table.model)
+    out = pr[:, None] * a[:, :C] + pm[:, None] * a[:, C:]
+    out = jnp.where((mu >= -1e-6)[:, None], out, 0.0)
+    return out.reshape(batch + (C,))
+
+
+@eqx.filter_jit
+def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azimuth: int = 64,
+                   table_nodes: int | None = 16):
+    """Build the table and look every direction up, in one jitted call (the cost a frame pays)."""
+    table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
+    return skyview_radiance(table, view_dirs)
+
+
+_ = jax
