@@ -1,5 +1,6 @@
 """Phase functions (eqs. 1, 2 and variants): normalisation, known values, hard cases."""
 
+import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,10 +9,20 @@ import pytest
 import atmos_jax as aj
 
 
-def _sphere_integral(f, n=4000):
-    # integral over the sphere of f(cos theta): 2 pi int_{-1}^{1} f(mu) dmu, Gauss-Legendre
-    x, w = np.polynomial.legendre.leggauss(n)
-    return float(2 * np.pi * np.sum(w * np.asarray(f(jnp.asarray(x)))))
+@functools.lru_cache(maxsize=None)
+def _nodes(n):
+    return np.polynomial.legendre.leggauss(n)
+
+
+def _sphere_integral(f, n=256):
+    # integral over the sphere of f(cos theta): 2 pi int_{-1}^{1} f(mu) dmu, Gauss-Legendre on
+    # [-1, 0.9] and [0.9, 1] (the forward peak gets its own panel)
+    x, w = _nodes(n)
+    total = 0.0
+    for a, b in ((-1.0, 0.9), (0.9, 1.0)):
+        xs = 0.5 * (b - a) * x + 0.5 * (b + a)
+        total += 0.5 * (b - a) * np.sum(w * np.asarray(f(jnp.asarray(xs))))
+    return float(2 * np.pi * total)
 
 
 def test_rayleigh_normalised_and_value():
