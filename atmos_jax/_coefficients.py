@@ -68,6 +68,14 @@ def air_refractive_index_minus_one(wavelength: Float[ArrayLike, "..."], co2_ppm:
     return n300 * (1.0 + 0.54 * (co2_ppm * 1e-6 - 0.0003))
 
 
+def _polarizability_term(wavelength, n_minus_1, number_density):
+    """``(n^2 - 1)^2 / (N lambda^4)`` with ``n^2 - 1 = (n - 1)(n + 1)`` (float32-safe), units m^-1 (m^3 / m^4)."""
+    lam = jnp.asarray(wavelength)
+    nm1 = jnp.asarray(n_minus_1)
+    n2m1 = nm1 * (nm1 + 2.0)
+    return n2m1**2 / (number_density * lam**4)
+
+
 def rayleigh_coefficient(
     wavelength: Float[ArrayLike, "..."],
     n_minus_1: Float[ArrayLike, "..."],
@@ -84,10 +92,7 @@ def rayleigh_coefficient(
         >>> round(float(rayleigh_coefficient(550e-9, 3e-4, 2.545e25, 0.035)) * 1e5, 3)
         1.356
     """
-    lam = jnp.asarray(wavelength)
-    nm1 = jnp.asarray(n_minus_1)
-    n2m1 = nm1 * (nm1 + 2.0)
-    return 8.0 * jnp.pi**3 * n2m1**2 / (3.0 * number_density * lam**4) * king_factor(p_n)
+    return 8.0 * jnp.pi**3 / 3.0 * _polarizability_term(wavelength, n_minus_1, number_density) * king_factor(p_n)
 
 
 def rayleigh_angular_coefficient(
@@ -109,11 +114,9 @@ def rayleigh_angular_coefficient(
         >>> round(float(ba / b * 16 * 3.141592653589793 / 3), 6)
         1.0
     """
-    lam = jnp.asarray(wavelength)
-    nm1 = jnp.asarray(n_minus_1)
-    n2m1 = nm1 * (nm1 + 2.0)
     c = jnp.asarray(cos_theta)
-    return jnp.pi**2 * n2m1**2 / (2.0 * number_density * lam**4) * king_factor(p_n) * (1.0 + c * c)
+    term = _polarizability_term(wavelength, n_minus_1, number_density)
+    return jnp.pi**2 / 2.0 * term * king_factor(p_n) * (1.0 + c * c)
 
 
 def rayleigh_sea_level_coefficient(
