@@ -1,0 +1,96 @@
+"""Fit a synthetic 128x128 sky photo: optimistix Levenberg-Marquardt (JAX, exact Jacobians) vs
+``scipy.optimize.least_squares`` with finite-difference Jacobians on the NumPy port of the same model.
+
+Same directions, same synthetic data (1 % Gaussian noise, fixed seed), same start, same free
+parameters (c, v, g), start at turbidity 2.7, v = 3.9, g = 0.7 (truth 3, 4, 0.76; the v-c coupling
+makes both solvers diverge from much farther away), pixels within 5 deg of the sun masked, float64 both; time to solution (JAX with and without its one-off compile)
+and relative parameter error.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import scipy.optimize
+
+import atmos_jax as aj
+
+from . import hemisphere_dirs, numpy_reference
+
+FREE = ("c", "v", "g")
+MODEL = aj.Model(nodes=8)  # spherical, Chapman sun path, RGB
+NOISE = 0.01
+
+
+def _params(theta, base):
+    return base.replace(c=theta[0] * 1e-16, v=theta[1], g=theta[2])
+
+
+def residual(theta, args):
+    """Module-level residual: (model - data) / sigma, flattened."""
+    views, sun, data, sigma, base = args
+    return ((aj.sky_radiance(views, sun, _params(theta, base), MODEL) - data) / sigma).reshape(-1)
+
+
+def run(quick: bool = False) -> dict:
+    n = 64 if quick else 128
+    with jax.enable_x64(True):
+        sun_np = np.asarray(aj.sun_direction(50.0, 135.0), np.float64)
+        views_np = hemisphere_dirs(n)
+        views_np = views_np[views_np @ sun_np < np.cos(np.deg2rad(5.0))]  # sun disc / aureole masked, as in photos
+        truth = aj.Params.from_turbidity(3.0, g=0.76)
+        theta_true = np.array([float(truth.c) * 1e16, float(truth.v), float(truth.g)])
+        clean = np.asarray(aj.sky_radiance(jnp.asarray(views_np), jnp.asarray(sun_np), truth, MODEL))
+        rng = np.random.default_rng(1)
+        data = clean * (1.0 + NOISE * rng.standard_normal(clean.shape))
+        sigma = NOISE * clean
+        theta0 = np.array([float(aj.concentration_from_turbidity(2.7)) * 1e16, 3.9, 0.7])
+        base = aj.Params()
+        args = (jnp.asarray(views_np), jnp.asarray(sun_np), jnp.asarray(data), jnp.asarray(sigma), base)
+        solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+
+        @jax.jit
+        def fit(t0, args):
+            sol = optx.least_squares(residual, solver, t0, args=args, max_steps=200, throw=False)
+            return sol.value, sol.stats["num_steps"]
+
+        t0 = time.perf_counter()
+        sol = fit(jnp.asarray(theta0), args)
+        jax.block_until_ready(sol)
+        jax_first = time.perf_counter() - t0
+        runs = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            sol = fit(jnp.asarray(theta0), args)
+            jax.block_until_ready(sol)
+            runs.append(time.perf_counter() - t0)
+        jax_time = float(np.median(runs))
+        th_jax = np.asarray(sol[0])
+        steps = int(sol[1])
+
+    def fun(th):
+        m = numpy_reference.sky_radiance(views_np, sun_np, th[0] * 1e-16, th[1], float(truth.K), float(truth.p_n),
+                                         th[2], nodes=MODEL.nodes, spherical=True)
+        return ((m - data) / sigma).reshape(-1)
+
+    t0 = time.perf_counter()
+    res = scipy.optimize.least_squares(fun, theta0, jac="2-point", method="lm", xtol=1e-8, ftol=1e-8)
+    scipy_time = time.perf_counter() - t0
+    err_jax = np.abs(th_jax / theta_true - 1)
+    err_sp = np.abs(res.x / theta_true - 1)
+    out = dict(pixels=int(views_np.shape[0]), grid=f"{n}x{n}", channels=3, free=FREE, noise=NOISE, model=MODEL.describe(),
+               truth=theta_true.tolist(), start=theta0.tolist(),
+               jax=dict(time_s=jax_time, time_with_compile_s=jax_first, steps=steps, theta=th_jax.tolist(),
+                        rel_error=err_jax.tolist(), cost=float(0.5 * np.sum(np.asarray(residual(
+                            jnp.asarray(th_jax), args)) ** 2))),
+               scipy=dict(time_s=scipy_time, nfev=int(res.nfev), theta=res.x.tolist(), rel_error=err_sp.tolist(),
+                          cost=float(res.cost)),
+               speedup=scipy_time / jax_time, speedup_with_compile=scipy_time / jax_first)
+    print(f"  fitting {n}x{n}: jax {jax_time:.2f} s ({jax_first:.2f} s with compile, {steps} steps), scipy FD "
+          f"{scipy_time:.2f} s ({res.nfev} fev): x{out['speedup']:.1f}; max rel param err jax {err_jax.max():.2e} "
+          f"scipy {err_sp.max():.2e}", flush=True)
+    return out

@@ -1,0 +1,248 @@
+"""Run every benchmark and write ``benchmarks/results/{benchmarks.json, summary.md, *.png}``.
+
+    python -m benchmarks.run_all [--quick] [--only forward,gradients,...]
+
+``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` is set for this process only (about 25 % faster
+on AVX-512 CPUs) unless XLA_FLAGS is already set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+ORDER = ("forward", "gradients", "fitting", "mcmc", "scaling", "gpu")
+
+
+def _row(rows, **want):
+    for r in rows:
+        if all(r.get(k) == v for k, v in want.items()):
+            return r
+    return None
+
+
+def targets(res: dict) -> list[tuple[str, str, str, str]]:
+    """(target, measured, status, note) rows."""
+    out = []
+    fw = res.get("forward")
+    if fw:
+        rows = fw["rows"]
+        ok = [r for r in rows if r["spectral"] == "rgb" and r["dtype"] == "float32" and "table" not in r["label"]
+              and max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
+        best = min(ok, key=lambda r: r["frame_ms"]) if ok else None
+        if best:
+            out.append(("512x512 RGB, <= 1 % max rel error, <= 10 ms (CPU, after compile)",
+                        f"{best['frame_ms']:.1f} ms ({best['geometry']}, {best['nodes']} nodes; max err "
+                        f"{max(best['sz50_dome_max'], best['sz85_dome_max']):.2%})",
+                        "pass" if best["frame_ms"] <= 10 else "FAIL", "sun zenith 50 and 85 deg, whole dome"))
+        tabs = [r for r in rows if "table" in r["label"]]
+        tab_ok = [r for r in tabs if max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
+        tb = min(tab_ok or tabs, key=lambda r: r["frame_ms"]) if tabs else None
+        if tb:
+            err = max(tb["sz50_dome_max"], tb["sz85_dome_max"])
+            out.append(("<= 2 ms with a precomputed sky-view table (build + lookup, error counted)",
+                        f"{tb['frame_ms']:.1f} ms ({tb['label']}; max err {err:.2%})",
+                        "pass" if tb["frame_ms"] <= 2 and err <= 0.01 else "FAIL", "table rebuilt every frame"))
+        comp = max(r["compile_s"] for r in rows if r["nodes"] <= 16)
+        out.append(("compile <= 5 s", f"{comp:.1f} s (worst config with <= 16 nodes)",
+                    "pass" if comp <= 5 else "FAIL", ""))
+    gr = res.get("gradients")
+    if gr:
+        worst = max(r["ratio"] for r in gr["rows"])
+        out.append(("value + Jacobian (5 params) <= 5x forward", f"x{worst:.2f} (64x64x3, float64)",
+                    "pass" if worst <= 5 else "FAIL", "jax.jacfwd"))
+    ft = res.get("fitting")
+    if ft:
+        eq = max(ft["jax"]["rel_error"]) <= max(ft["scipy"]["rel_error"]) * 1.05 + 1e-6
+        out.append(("fit 128x128 >= 20x faster than scipy FD at equal or better error",
+                    f"x{ft['speedup']:.1f} (x{ft['speedup_with_compile']:.1f} incl. compile); param err "
+                    f"{max(ft['jax']['rel_error']):.1e} vs {max(ft['scipy']['rel_error']):.1e}",
+                    "pass" if ft["speedup"] >= 20 and eq else "FAIL", f"{ft['pixels']} pixels"))
+    mc = res.get("mcmc")
+    if mc:
+        r = max(mc["evals_per_s"].values())
+        out.append((">= 1e5 log-prob evals/s (200-sample spectrum)", f"{r:.3g} /s (jit+vmap)",
+                    "pass" if r >= 1e5 else "FAIL", f"python loop {mc['evals_per_s']['python_loop']:.3g} /s"))
+    sc = res.get("scaling")
+    if sc:
+        s = sc.get("log_log_slope_time_vs_pixels")
+        out.append(("cost linear in pixels", f"log-log slope {s:.2f}" if s is not None else "n/a",
+                    "pass" if s is not None and 0.8 <= s <= 1.2 else "FAIL", ">= 256^2"))
+        pano = _row(sc["pixels"], width=4096, height=2048)
+        if pano and "peak_rss_delta_mb" in pano:
+            out.append(("4096x2048 panorama within 2 GB", f"{pano['peak_rss_mb']:.0f} MB peak RSS of the whole "
+                        f"process ({pano['time_ms'] / 1e3:.1f} s)", "pass" if pano["peak_rss_mb"] <= 2048 else "FAIL",
+                        "the same peak at 64^2: set by imports/compilation, not by the image (chunked render)"))
+        else:
+            out.append(("4096x2048 panorama within 2 GB", "not run (--quick)", "n/a", ""))
+    gp = res.get("gpu")
+    if gp:
+        if gp.get("skipped"):
+            out.append(("GPU 1080p >= 60 fps", "skipped", "skipped", gp["reason"]))
+        else:
+            fps = gp["fps_1080p_spherical"]
+            out.append(("GPU 1080p >= 60 fps", f"{fps:.0f} fps", "pass" if fps >= 60 else "FAIL", gp["device"]))
+    return out
+
+
+def rewrite(path=None):
+    """Regenerate summary.md and the plots from a saved ``benchmarks.json``."""
+    path = pathlib.Path(path or RESULTS / "benchmarks.json")
+    d = json.loads(path.read_text())
+    plots(d["results"])
+    (path.parent / path.name.replace("benchmarks", "summary").replace(".json", ".md")).write_text(
+        markdown(d["results"], d["meta"]))
+
+
+def plots(res: dict):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fw = res.get("forward")
+    if fw:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+        for ax, sz in zip(axes, (50, 85)):
+            for r in fw["rows"]:
+                key = ("table" if "table" in r["label"] else r["geometry"]) + ("" if r["spectral"] == "rgb" else
+                                                                              f" {r['n_bands']} bands")
+                mk = {"plane-parallel": "s", "spherical": "o", "table": "*"}.get(key.split()[0], "^")
+                ax.scatter(r["frame_ms"], max(r[f"sz{sz}_dome_max"], 1e-7), marker=mk,
+                           c="C0" if r["dtype"] == "float32" else "C3", s=40)
+                ax.annotate(f"{r['nodes'] if 'table' not in r['label'] else 'T'}", (r["frame_ms"],
+                            max(r[f"sz{sz}_dome_max"], 1e-7)), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            ax.axhline(0.01, ls="--", c="gray")
+            ax.axvline(10, ls=":", c="gray")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("512x512 frame time (ms)")
+            ax.set_title(f"sun zenith {sz} deg (o spherical, s plane-parallel, * table; red float64)")
+        axes[0].set_ylabel("max relative error over the dome")
+        fig.tight_layout()
+        fig.savefig(RESULTS / "pareto.png", dpi=110)
+        plt.close(fig)
+    sc = res.get("scaling")
+    if sc:
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        px = [r for r in sc["pixels"] if "time_ms" in r]
+        ax[0].loglog([r["pixels"] for r in px], [r["time_ms"] for r in px], "o-", label="time (ms)")
+        ax[0].loglog([r["pixels"] for r in px], [max(r["peak_rss_delta_mb"], 1) for r in px], "s--", label="peak RSS + (MB)")
+        ax[0].set_xlabel("pixels")
+        ax[0].legend()
+        nd = [r for r in sc["nodes"] if "time_ms" in r]
+        ax[1].plot([r["nodes"] for r in nd], [r["time_ms"] for r in nd], "o-")
+        ax[1].set_xlabel("view nodes (512x512, spherical)")
+        ax[1].set_ylabel("ms")
+        fig.tight_layout()
+        fig.savefig(RESULTS / "scaling.png", dpi=110)
+        plt.close(fig)
+
+
+def markdown(res: dict, meta: dict) -> str:
+    L = ["# atmos-jax: speed against error", ""]
+    m = meta["machine"]
+    L += [f"Machine: {m['cpu']}, {m['cores']} cores, {m['device']}; jax {m['jax']}, Python {m['python']}; "
+          f"XLA_FLAGS=`{m['xla_flags']}`; load average at start {m['load_average_at_start']} "
+          "(the machine was shared with other jobs: times are upper bounds).", "",
+          f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s, {meta['date']}).", ""]
+    L += ["## Targets", "", "| target | measured | status | note |", "|---|---|---|---|"]
+    L += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in targets(res)]
+    fw = res.get("forward")
+    if fw:
+        ref = fw["reference"]
+        L += ["", "## Forward model (512x512, median of 5 after compile)", "",
+              f"Error vs reference (spherical, sun_path=quadrature, {ref['nodes']} x {ref['sun_nodes']} nodes, "
+              f"float64) on a {ref['error_grid']}x{ref['error_grid']} dome grid + horizon band + rings around the "
+              "sun; T = Preetham turbidity 3; horizon = zenith >= 85 deg, sun = within 5 deg of the sun.", "",
+              "| configuration | nodes | bands | dtype | ms | compile s | sz50 max | sz50 rms | sz50 horizon | "
+              "sz50 sun | sz85 max | sz85 rms | sz85 horizon | sz85 sun |", "|---" * 14 + "|"]
+        for r in fw["rows"]:
+            L.append(f"| {r['label']} | {r['nodes']} | {r['n_bands']} | {r['dtype']} | {r['frame_ms']:.1f} | "
+                     f"{r['compile_s']:.1f} | " + " | ".join(
+                         f"{r[f'sz{s}_{k}']:.2e}" for s in (50, 85) for k in ("dome_max", "dome_rms", "horizon_max",
+                                                                            "sun_max")) + " |")
+        L += ["", "Caveat: for the 16/41-band `linear-srgb` rows the relative error is per output channel; near a "
+              "low sun some linear-sRGB channels approach zero, so their sz85 relative errors (tens of %) measure "
+              "a tiny denominator, not a wrong spectrum (their sz50 errors match the RGB rows).", "",
+              "![pareto](pareto.png)"]
+    gr = res.get("gradients")
+    if gr:
+        L += ["", "## Gradients (64x64 pixels x 3 channels, float64, jacfwd w.r.t. c, v, K, p_n, g)", "",
+              "| geometry | forward ms | value + Jacobian ms | ratio |", "|---|---|---|---|"]
+        L += [f"| {r['geometry']} {r['nodes']} nodes | {r['forward_ms']:.1f} | {r['value_and_jacobian_ms']:.1f} | "
+              f"x{r['ratio']:.2f} |" for r in gr["rows"]]
+    ft = res.get("fitting")
+    if ft:
+        L += ["", f"## Fitting ({ft['pixels']} pixels x 3, free c, v, g; 1 % noise)", "",
+              "| solver | time s | evaluations | max rel param error |", "|---|---|---|---|",
+              f"| optimistix LM, exact Jacobian (jit) | {ft['jax']['time_s']:.2f} "
+              f"({ft['jax']['time_with_compile_s']:.2f} incl. compile) | {ft['jax']['steps']} steps | "
+              f"{max(ft['jax']['rel_error']):.2e} |",
+              f"| scipy least_squares LM, 2-point FD, NumPy model | {ft['scipy']['time_s']:.2f} | "
+              f"{ft['scipy']['nfev']} fev | {max(ft['scipy']['rel_error']):.2e} |",
+              "", f"Speed-up x{ft['speedup']:.1f} (x{ft['speedup_with_compile']:.1f} counting the compile)."]
+    mc = res.get("mcmc")
+    if mc:
+        e = mc["evals_per_s"]
+        L += ["", "## MCMC (200-sample spectrum, one direction, free c, v, g)", "",
+              f"log-prob evaluations/s: jit+vmap 1024 walkers {e['vmap_1024']:.3g}, 32 walkers {e['vmap_32']:.3g}, "
+              f"one Python call per walker {e['python_loop']:.3g}. emcee ({mc['n_walkers']} walkers, "
+              f"{mc['n_steps']} steps, vectorized): {mc['ess']:.0f} effective samples in {mc['wall_s']:.1f} s = "
+              f"{mc['ess_per_s']:.1f} ESS/s (acceptance {mc['acceptance']:.2f})."]
+    sc = res.get("scaling")
+    if sc:
+        L += ["", "## Scaling (render of an equirectangular camera, spherical, chunks of 16384 pixels)", "",
+              "| size | nodes | ms | compile s | peak RSS increase MB |", "|---|---|---|---|---|"]
+        for r in sc["pixels"] + sc["nodes"]:
+            if "time_ms" in r:
+                L.append(f"| {r['width']}x{r['height']} | {r['nodes']} | {r['time_ms']:.1f} | {r['compile_s']:.1f} | "
+                         f"{r['peak_rss_delta_mb']:.0f} |")
+        L += ["", "![scaling](scaling.png)"]
+    gp = res.get("gpu")
+    if gp:
+        L += ["", "## GPU", "", "skipped: " + gp["reason"] if gp.get("skipped") else json.dumps(gp)]
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer configurations and sizes (~3 min)")
+    ap.add_argument("--only", default=",".join(ORDER), help="comma-separated subset of " + ",".join(ORDER))
+    args = ap.parse_args(argv)
+    import importlib
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # float32 runs pass float32 arrays explicitly
+    from . import machine_info
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    meta = dict(machine=machine_info(), command="python -m benchmarks.run_all" + (" --quick" if args.quick else ""),
+                date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), quick=args.quick)
+    res = {}
+    for name in [n for n in ORDER if n in args.only.split(",")]:
+        print(f"[{name}]", flush=True)
+        t1 = time.time()
+        res[name] = importlib.import_module(f"benchmarks.bench_{name}").run(quick=args.quick)
+        res[name]["wall_s"] = time.time() - t1
+    meta["wall_s"] = time.time() - t0
+    suffix = "_quick" if args.quick else ""
+    (RESULTS / f"benchmarks{suffix}.json").write_text(json.dumps(dict(meta=meta, results=res), indent=1, default=str))
+    plots(res)
+    md = markdown(res, meta)
+    (RESULTS / f"summary{suffix}.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
