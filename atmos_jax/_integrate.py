@@ -75,7 +75,7 @@ def inscattering_constant_density(
     As in the seed, the sunlight reaching each point is not attenuated.
 
     Example:
-        >>> float(inscattering_constant_density(1.0, 1e-6, 0.0, 1000.0))
+        >>> round(float(inscattering_constant_density(1.0, 1e-6, 0.0, 1000.0)), 9)
         0.001
     """
     s = jnp.asarray(s)
