@@ -37,7 +37,8 @@ from ._parameters import DEFAULT_FIXED, DEFAULT_START, FreeParameters, parse_fre
 from ._result import FitResult, provenance
 
 __all__ = ["fit_image", "fit_spectra", "fit_aeronet", "fit_observation", "sample_posterior",
-           "require_float64", "image_model", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE"]
+           "require_float64", "image_model", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
+           "DEFAULT_MS_ABSOLUTE", "AERONET_MIN_SCATTERING_DEG", "AERONET_ROBUST", "AERONET_CHANNELS_NM"]
 
 DEFAULT_FREE_IMAGE = ("c", "v")
 DEFAULT_FREE_ABSOLUTE = ("c", "v", "g")
@@ -212,6 +213,32 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     return res
 
 
+#: multiple scattering used for absolute spectra when the model is given by name (sos-fast: within
+#: a few % of "sos" on the Haifa fits at ~1/3 of the cost; single scattering biases alpha and AOD)
+DEFAULT_MS_ABSOLUTE = "sos-fast"
+#: AERONET defaults: scattering angles masked below this (HG cannot follow the aureole), the loss, the channels
+AERONET_MIN_SCATTERING_DEG = 10.0
+AERONET_ROBUST = "cauchy"
+AERONET_CHANNELS_NM = (440, 500, 675, 870, 1020)
+
+
+def mdl_ms(model) -> str:
+    """The multiple-scattering setting of a Model, in words."""
+    return "off (single scattering)" if model.multiple_scattering == "none" else model.multiple_scattering
+
+
+def _with_ms(model, hints: dict, multiple_scattering: str | None):
+    """The base Model: a Model object as given; a name via ``choose_model`` plus ``multiple_scattering``
+    (unless the JSON named that field itself, or ``multiple_scattering`` is None)."""
+    if not isinstance(model, (str, type(None))):
+        return model
+    base = choose_model(model, hints)
+    named = isinstance(model, str) and "multiple_scattering" in model
+    if multiple_scattering is not None and not named:
+        base = base.replace(multiple_scattering=multiple_scattering)
+    return base
+
+
 def _day_of_year(t) -> float | None:
     if t is None:
         return None
@@ -239,12 +266,17 @@ def _unit_scale(units: str | None, day_of_year, bandwidth_nm, notes: list):
 def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwidth_nm: float | None = None,
                 noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = "none",
                 robust_scale: float = 3.0, sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0,
-                fixed=None, start=None, max_steps: int = 100, argv=None) -> FitResult:
+                fixed=None, start=None, max_steps: int = 100,
+                multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE, argv=None) -> FitResult:
     """Fit sky radiance spectra (CSV path or ``SkySpectra``) with a scene giving sun and units.
 
     ``bandwidth_nm``: the spectral averaging width used for the solar irradiance
     (default: scene ``bandwidth_nm`` or 10 nm). Units from ``scene.radiance_units``
     (absolute, ``per_toa_irradiance`` or ``relative``; missing = relative).
+    ``multiple_scattering``: for absolute / per-TOA data and a model given by name,
+    ``Model.multiple_scattering`` (default ``sos-fast``: single scattering misses
+    ~50 % of the sky at 400 nm but ~12 % at 870 nm, which a fit turns into a too
+    steep spectrum); None or relative data keep the named model's setting.
     """
     require_float64()
     import atmos_jax
@@ -262,8 +294,9 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     obs, info = spectra_observation(sp.wavelength_nm, vd, sd, sp.radiance, sigma=sp.sigma, scale_per_nm=scale,
                                     noise=noise, exposure=exposure, robust=robust, robust_scale=robust_scale,
                                     sun_cone_deg=sun_cone_deg)
-    base = model if not isinstance(model, (str, type(None))) else choose_model(model, {"kind": "spectra"})
+    base = _with_ms(model, {"kind": "spectra"}, multiple_scattering if exposure == "fixed" else None)
     mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
+    notes.append(f"multiple scattering {mdl_ms(mdl)}")
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
     free = parse_free(free) if free is not None else default
     inputs = {str(sp.path): sp.sha256} if sp.path else {}
@@ -275,14 +308,26 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
 
 
 def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver="lm", bandwidth_nm: float = 10.0,
-                noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = "none",
-                sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, fixed=None, max_steps: int = 100,
+                noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = AERONET_ROBUST,
+                sun_cone_deg: float = AERONET_MIN_SCATTERING_DEG, fixed=None, max_steps: int = 100,
+                channels_nm=AERONET_CHANNELS_NM, multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE,
                 argv=None) -> list[FitResult]:
     """Fit AERONET almucantar/principal-plane sequences (all wavelengths together, absolute radiances).
+
+    Defaults (measured on the Haifa 2017 sequences, ``benchmarks/real_data.py``):
+    multiple scattering ``sos-fast`` (single scattering misses 10-50 % of the sky
+    and turns that into a wrong spectrum), scattering angles below 10 deg
+    masked (the HG phase cannot follow the real aureole peak), a Cauchy loss
+    (isolated outliers), and the channels 440-1020 nm (1640 nm dropped: K/Junge
+    with one v cannot follow it; see the benchmark).
 
     Args:
         path_or_sequence: a .alm/.ppl file or an ``AeronetSequence``.
         time: ISO time of one sequence's 1020 nm scan start (None: every sequence of the file).
+        sun_cone_deg: points at scattering angles below this are masked (default 10 deg).
+        channels_nm: nominal AERONET channels to fit (None: all in the file).
+        multiple_scattering: ``Model.multiple_scattering`` applied when ``model`` is a
+            name (``auto|fast|accurate|JSON`` without that field); a ``Model`` object is used as given.
 
     Returns:
         One :class:`FitResult` per sequence, with ``reference`` holding AERONET's own
@@ -303,10 +348,17 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
             seqs = [find_sequence(seqs, time)]
     if not seqs:
         raise InputError("the AERONET file holds no complete scan sequence", "give another file")
-    base = model if not isinstance(model, (str, type(None))) else choose_model(model, {"kind": "aeronet"})
+    base = _with_ms(model, {"kind": "aeronet"}, multiple_scattering)
+    keep_nm = None if channels_nm is None else {int(c) for c in channels_nm}
     out = []
     for q in seqs:
         p = q.points()
+        if keep_nm is not None:
+            sel = np.isin(p["nominal_nm"].astype(int), list(keep_nm))
+            p = {k: v[sel] for k, v in p.items()}
+            if not sel.any():
+                raise InputError(f"the sequence at {q.start_time.isoformat()} has none of the channels "
+                                 f"{sorted(keep_nm)} nm", "give other channels_nm (or None for all)")
         notes = [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; each scan "
                  "uses its own sun zenith"]
         scale, _ = _unit_scale("W m-2 sr-1 nm-1", _day_of_year(q.start_time), bandwidth_nm, notes)
@@ -314,12 +366,17 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                                                         np.radians(p["view_azimuth_deg"])))
         sd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["sun_zenith_deg"]),
                                                         np.radians(p["sun_azimuth_deg"])))
+        n_rows = len(np.unique(np.round(np.concatenate([vd, sd], axis=1), 9), axis=0))
         obs, info = spectra_observation(p["wavelength_nm"], vd, sd, p["radiance"], scale_per_nm=scale, noise=noise,
-                                        exposure="fixed", robust=robust, sun_cone_deg=sun_cone_deg)
+                                        exposure="fixed", robust=robust, sun_cone_deg=sun_cone_deg,
+                                        pad_to=-(-n_rows // 64) * 64)  # padded: sequences reuse the compiled solver
+        notes.append(f"fitted channels {', '.join(info.channel_names)}; scattering angles < {sun_cone_deg:g} deg "
+                     f"masked; robust loss {robust}; multiple scattering {mdl_ms(base)}")
         mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
         names = parse_free(free) if free is not None else DEFAULT_FREE_ABSOLUTE
         facts = {"units": "W m-2 sr-1 nm-1", "bandwidth_nm": bandwidth_nm, "noise": noise.describe(),
-                 "sun_cone_deg": sun_cone_deg, "site": vars(q.site), "kind": q.kind,
+                 "sun_cone_deg": sun_cone_deg, "channels_nm": None if keep_nm is None else sorted(keep_nm),
+                 "site": vars(q.site), "kind": q.kind,
                  "sequence_start": q.start_time.isoformat(), "wavelengths_nm": list(info.wavelengths_nm)}
         res = fit_observation(obs, info, free=names, model=mdl, fixed=fixed, solver=solver, max_steps=max_steps,
                               notes=notes, observation_facts=facts, inputs=inputs, argv=argv)

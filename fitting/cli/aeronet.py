@@ -22,8 +22,30 @@ def build_parser():
     p.add_argument("--time", metavar="ISO", help="start of one sequence's 1020 nm scan, UTC (default: all)")
     p.add_argument("--bandwidth", type=float, default=10.0, metavar="NM", help="filter width (default 10 nm)")
     p.add_argument("--rel-noise", type=float, default=0.05, metavar="F", help="relative noise (default 0.05)")
+    p.add_argument("--channels", default="440,500,675,870,1020", metavar="NM,..",
+                   help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
+    p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
+                   help="multiple scattering for a --model given by name (default sos-fast)")
     add_fit_options(p, "c,v,g")
+    # AERONET defaults (benchmarks/real_data.py): HG cannot follow the aureole inside 10 deg; Cauchy drops outliers
+    p.set_defaults(robust="cauchy", sun_cone=10.0)
+    for act in p._actions:
+        if act.dest == "robust":
+            act.help = "robust loss (default cauchy: isolated outliers in the scans)"
+        elif act.dest == "sun_cone":
+            act.help = "ignore points within DEG scattering angle of the sun (default 10: HG cannot follow the aureole)"
     return p
+
+
+def _channels(text: str):
+    from .._errors import InputError
+
+    if text.strip().lower() == "all":
+        return None
+    try:
+        return tuple(int(float(c)) for c in text.split(",") if c.strip())
+    except ValueError:
+        raise InputError(f"--channels {text!r} is not a comma-separated list of nm", "e.g. 440,500,675,870") from None
 
 
 def main(argv=None) -> int:
@@ -51,7 +73,9 @@ def _main(argv) -> int:
     for i, q in enumerate(seqs):
         (res,) = fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
                              noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
-                             sun_cone_deg=a.sun_cone, argv=command_line("aeronet", argv))
+                             sun_cone_deg=a.sun_cone, channels_nm=_channels(a.channels),
+                             multiple_scattering=a.multiple_scattering,
+                             argv=command_line("aeronet", argv))
         res.provenance["inputs"] = {str(a.path): sha}
         sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
         write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)

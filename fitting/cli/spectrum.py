@@ -24,6 +24,8 @@ def build_parser():
                    help="spectral averaging width for the solar irradiance (default: scene bandwidth_nm or 10)")
     p.add_argument("--rel-noise", type=float, default=0.05, metavar="F",
                    help="relative noise when the CSV has no sigma column (default 0.05)")
+    p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
+                   help="multiple scattering for absolute data and a --model given by name (default sos-fast)")
     add_fit_options(p, "c,v,g (absolute units) or c,v (relative)")
     return p
 
@@ -45,7 +47,8 @@ def _main(argv) -> int:
     progress(f"fitting {a.path} (the first fit compiles, ~30 s) ...")
     res = fit_spectra(a.path, a.scene, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
                       noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
-                      sun_cone_deg=a.sun_cone, multistart=a.multistart, argv=command_line("spectrum", argv))
+                      sun_cone_deg=a.sun_cone, multistart=a.multistart,
+                      multiple_scattering=a.multiple_scattering, argv=command_line("spectrum", argv))
     write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")
