@@ -23,7 +23,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
     "_geometry": ("angles_from_direction", "direction_from_angles", "scattering_cosine", "sun_direction",),
     "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "radiance_along_ray", "sky_radiance_from_inscattering",),
-    "_model": ("Model", "sky_radiance", "sky_spectral_radiance", "transmittance",),
+    "_model": ("Model", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
     "_optical": ("chapman_function", "erfcx", "extinction", "optical_length", "optical_length_to_top_quadrature", "optical_length_to_top_spherical", "optical_mass",),
     "_params": ("aerosol_optical_depth", "angstrom_exponent", "PARAMETER_NAMES", "Params", "rayleigh_optical_depth", "turbidity",),
     "_phase": ("cornette_shanks_phase", "henyey_greenstein_phase", "rayleigh_phase", "rayleigh_phase_depolarized",),
@@ -53,7 +53,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401
     from ._geometry import angles_from_direction, direction_from_angles, scattering_cosine, sun_direction  # noqa: F401
     from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, radiance_along_ray, sky_radiance_from_inscattering  # noqa: F401
-    from ._model import Model, sky_radiance, sky_spectral_radiance, transmittance  # noqa: F401
+    from ._model import Model, sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401
     from ._optical import chapman_function, erfcx, extinction, optical_length, optical_length_to_top_quadrature, optical_length_to_top_spherical, optical_mass  # noqa: F401
     from ._params import aerosol_optical_depth, angstrom_exponent, PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity  # noqa: F401
     from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized  # noqa: F401

@@ -15,7 +15,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._coefficients import mie_coefficient, rayleigh_sea_level_coefficient
 from ._constants import EARTH_RADIUS_M, PHYSICAL, SEED, rgb_wavelengths
@@ -24,7 +24,7 @@ from ._optical import optical_length_to_top_plane_parallel, optical_length_to_to
 from ._params import Params
 from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized
 
-__all__ = ["Model", "sky_radiance", "sky_spectral_radiance", "transmittance", "SPECTRAL_MODES"]
+__all__ = ["Model", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance", "SPECTRAL_MODES"]
 
 SPECTRAL_MODES = ("rgb", "spectrum", "xyz", "linear-srgb", "camera")
 _CHOICES = {
@@ -225,31 +225,46 @@ def _ozone_airmass(mu_sun, geometry: str):
 
 def sky_spectral_radiance(
     view_dirs: Float[ArrayLike, "... 3"],
-    sun_dir: Float[ArrayLike, "3"],
+    sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
     params: Params,
     model: Model,
 ) -> Float[Array, "... B"]:
     """Single-scattered (plus optional multiple-scattered) spectral sky radiance.
 
     Per band of ``model.band_wavelengths_nm``, in 1/sr per unit extraterrestrial
-    irradiance (before any solar spectrum or colour weighting).
+    irradiance (before any solar spectrum or colour weighting). ``sun_dir`` is
+    one direction (3,) or one per view direction (shaped like ``view_dirs``).
     """
     view_dirs = jnp.asarray(view_dirs)
     dtype = _float_dtype(view_dirs)
     sun_dir = jnp.asarray(sun_dir, dtype)
     batch = view_dirs.shape[:-1]
     v = view_dirs.reshape(-1, 3).astype(dtype)
+    per_row = sun_dir.ndim > 1
+    if per_row:  # one sun per view direction (e.g. scans taken minutes apart)
+        if sun_dir.shape != view_dirs.shape:
+            raise ValueError(f"sun_dir must be (3,) or shaped like view_dirs {view_dirs.shape}, got {sun_dir.shape}")
+        suns = sun_dir.reshape(-1, 3)
+        if model.multiple_scattering != "none":
+            import jax
+
+            one = lambda d, s: sky_spectral_radiance(d, s, params, model)  # noqa: E731
+            return jax.vmap(one)(v, suns).reshape(batch + (len(model.band_wavelengths_nm),))
+        cos_t = jnp.clip(jnp.sum(v * suns, axis=-1), -1.0, 1.0)
+        mu_s = suns[:, 2]
+    else:
+        cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+        mu_s = sun_dir[2]
+    mu_s_col = mu_s[:, None] if per_row else mu_s  # broadcasts against (P, B)
     params = params.astype(dtype)
     wl = jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
     mu_v = v[:, 2]
-    cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
-    mu_s = sun_dir[2]
     sca_r, sca_m, ext_r, ext_m = _coefficients(params, model, wl)
     pr, pm = _phases(cos_t, params, model)
     if model.integration == "closed-form":
         out = inscattering_plane_parallel_layers(
             mu_v,
-            mu_s,
+            mu_s_col,
             sca_r * pr[:, None],
             sca_m * pm[:, None],
             ext_r,
@@ -278,7 +293,7 @@ def sky_spectral_radiance(
         )
     tau_o3 = _ozone_tau(params, model, dtype)
     if tau_o3 is not None:
-        out = out * jnp.exp(-tau_o3 * _ozone_airmass(mu_s, model.geometry))
+        out = out * jnp.exp(-tau_o3 * _ozone_airmass(mu_s_col, model.geometry))
     if model.multiple_scattering != "none":
         from ._multiple import multiple_scattering_radiance
 
@@ -288,7 +303,7 @@ def sky_spectral_radiance(
 
 def sky_radiance(
     view_dirs: Float[ArrayLike, "... 3"],
-    sun_dir: Float[ArrayLike, "3"],
+    sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
     params: Params,
     model: Model = Model(),
 ) -> Float[Array, "... C"]:
@@ -296,7 +311,8 @@ def sky_radiance(
 
     Args:
         view_dirs: unit vectors the observer looks along (x east, y north, z up).
-        sun_dir: unit vector toward the sun.
+        sun_dir: unit vector toward the sun, (3,), or one per view direction
+            (shaped like ``view_dirs``; e.g. AERONET scans minutes apart).
         params: atmosphere parameters (a pytree; differentiate with respect to it).
         model: the physics configuration (static).
 
@@ -313,7 +329,11 @@ def sky_radiance(
         >>> L.shape
         (3,)
     """
-    spec = sky_spectral_radiance(view_dirs, sun_dir, params, model)
+    return _to_channels(sky_spectral_radiance(view_dirs, sun_dir, params, model), model)
+
+
+def _to_channels(spec, model: Model):
+    """Spectral samples -> output channels: solar spectrum (absolute spectra) and colour weights."""
     solar = _solar_factor(model, spec.dtype)
     if solar is not None:
         spec = spec * solar
@@ -321,6 +341,51 @@ def sky_radiance(
     if weights is None:
         return spec
     return spec @ jnp.asarray(weights.T, spec.dtype)
+
+
+def sky_radiance_scans(
+    view_dirs: Float[ArrayLike, "P 3"],
+    suns: Float[ArrayLike, "U 3"],
+    sun_index: Int[ArrayLike, " P"],
+    params: Params,
+    model: Model = Model(),
+) -> Float[Array, "P C"]:
+    """Sky radiance for directions observed under a few different suns (scans minutes apart).
+
+    Equal to ``sky_radiance(view_dirs, suns[sun_index], params, model)``, but the
+    multiple-scattering field is solved once per distinct sun (``U`` solves)
+    instead of once per direction. ``sun_index`` (ints in ``[0, U)``) names the
+    sun of each direction. Units as :func:`sky_radiance`.
+
+    Example:
+        >>> from atmos_jax import Params, sun_direction
+        >>> suns = jnp.stack([sun_direction(40.0, 180.0), sun_direction(41.0, 181.0)])
+        >>> L = sky_radiance_scans(jnp.array([[0.0, 0.0, 1.0], [0.0, 0.6, 0.8]]), suns, jnp.array([0, 1]), Params())
+        >>> L.shape
+        (2, 3)
+    """
+    view_dirs = jnp.asarray(view_dirs)
+    dtype = _float_dtype(view_dirs)
+    suns = jnp.asarray(suns, dtype)
+    sun_index = jnp.asarray(sun_index)
+    single = model.replace(multiple_scattering="none")
+    spec = sky_spectral_radiance(view_dirs, suns[sun_index], params, single)
+    if model.multiple_scattering != "none":
+        import jax
+
+        from ._multiple import multiple_scattering_radiance
+
+        p = params.astype(dtype)
+        wl = jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
+        v = view_dirs.astype(dtype)
+
+        def per_sun(sun):
+            cos_t = jnp.clip(v @ sun, -1.0, 1.0)
+            return multiple_scattering_radiance(v[:, 2], cos_t, sun[2], p, model, wl)
+
+        ms = jax.vmap(per_sun)(suns)  # (U, P, B)
+        spec = spec + ms[sun_index, jnp.arange(v.shape[0])]
+    return _to_channels(spec, model)
 
 
 def transmittance(

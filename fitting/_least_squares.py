@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from ._errors import InputError
 from ._observation import Observation
@@ -42,6 +42,8 @@ __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "s
            "result_message", "LSQSolution", "make_args"]
 
 SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
+#: Rows per chunk of the forward model inside residuals.
+_CHUNK_ROWS = 2048
 
 
 class FitArgs(eqx.Module):
@@ -50,12 +52,15 @@ class FitArgs(eqx.Module):
     Attributes:
         obs: the :class:`~fitting._observation.Observation` (arrays).
         fixed: (5,) values of c, v, K, p_n, g used where not free (c in physical units).
+        suns: (U, 3) the distinct sun directions of the rows; sun_index: (N,) which one each row has.
         free: :class:`~fitting._parameters.FreeParameters` (static).
         model: ``atmos_jax.Model`` (static).
     """
 
     obs: Observation
     fixed: Float[Array, "5"]
+    suns: Float[Array, "U 3"]
+    sun_index: Int[Array, " N"]
     free: FreeParameters = eqx.field(static=True)
     model: object = eqx.field(static=True)
 
@@ -68,7 +73,9 @@ class FitArgs(eqx.Module):
 def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> FitArgs:
     """Build :class:`FitArgs` (``fixed``: {name: value}, c physical)."""
     vec = jnp.asarray([float(fixed[n]) for n in PARAMETER_ORDER], jnp.result_type(float))
-    return FitArgs(obs=obs, fixed=vec, free=free, model=model)
+    suns, index = np.unique(np.asarray(obs.sun_dirs), axis=0, return_inverse=True)
+    return FitArgs(obs=obs, fixed=vec, suns=jnp.asarray(suns, vec.dtype), sun_index=jnp.asarray(index.reshape(-1)),
+                   free=free, model=model)
 
 
 def params_from_theta(theta: Float[Array, " n"], args: FitArgs):
@@ -86,8 +93,27 @@ def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array,
 
     params = params_from_theta(theta, args)
     model = args.model
-    rad = jax.vmap(lambda d, s: atmos_jax.sky_radiance(d, s, params, model))(args.obs.view_dirs, args.obs.sun_dirs)
-    return rad * args.obs.scale
+    dirs = args.obs.view_dirs
+    if model.multiple_scattering != "none":
+        # the multiple-scattering field is solved once per distinct sun, not per row
+        rad = atmos_jax.sky_radiance_scans(dirs, args.suns, args.sun_index, params, model)
+        return rad * args.obs.scale
+    one_sun = args.suns.shape[0] == 1
+    n = dirs.shape[0]
+    if n <= _CHUNK_ROWS:
+        sun = args.suns[0] if one_sun else args.obs.sun_dirs
+        return atmos_jax.sky_radiance(dirs, sun, params, model) * args.obs.scale
+    # chunks of rows: keeps the Jacobian's working set in cache (about 3x faster than one block)
+    k = -(-n // _CHUNK_ROWS)
+    pad = k * _CHUNK_ROWS - n
+    d = jnp.concatenate([dirs, jnp.broadcast_to(dirs[:1], (pad, 3))]).reshape(k, _CHUNK_ROWS, 3)
+    if one_sun:
+        rad = jax.lax.map(lambda dc: atmos_jax.sky_radiance(dc, args.suns[0], params, model), d)
+    else:
+        sd = args.obs.sun_dirs
+        sd = jnp.concatenate([sd, jnp.broadcast_to(sd[:1], (pad, 3))]).reshape(k, _CHUNK_ROWS, 3)
+        rad = jax.lax.map(lambda ds: atmos_jax.sky_radiance(ds[0], ds[1], params, model), (d, sd))
+    return rad.reshape(k * _CHUNK_ROWS, -1)[:n] * args.obs.scale
 
 
 def profiled_exposure(pred: Float[Array, "N C"], obs: Observation) -> Float[Array, " C"]:

@@ -167,3 +167,28 @@ def test_gradients_match_finite_differences_float64():
         return aj.transmittance(aj.sun_direction(70.0, 0.0), p, aj.Model())
 
     check_grads(t, (x0[:2],), order=1, modes=["fwd", "rev"], eps=1e-5, atol=1e-8, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [aj.Model(), aj.Model(geometry="plane-parallel"), aj.Model(density="constant", integration="closed-form", geometry="plane-parallel"), aj.Model(ozone=True)],
+    ids=["spherical", "plane-parallel", "closed-form", "ozone"],
+)
+def test_one_sun_per_direction_equals_separate_calls(model):
+    v = jnp.asarray(VIEWS[:6])
+    suns = jnp.stack([aj.sun_direction(z, a) for z, a in [(20, 0), (40, 90), (60, 180), (75, 270), (85, 45), (50, 135)]])
+    p = aj.Params.from_turbidity(2.5)
+    joint = np.asarray(aj.sky_radiance(v, suns, p, model))
+    each = np.stack([np.asarray(aj.sky_radiance(v[i], suns[i], p, model)) for i in range(6)])
+    np.testing.assert_allclose(joint, each, rtol=1e-10, atol=1e-14)
+
+
+def test_scans_share_the_multiple_scattering_solve_per_sun():
+    v = jnp.asarray(VIEWS[:5])
+    suns = jnp.stack([aj.sun_direction(50.0, 135.0), aj.sun_direction(52.0, 137.0)])
+    idx = jnp.asarray([0, 1, 0, 1, 1])
+    m = aj.Model(multiple_scattering="sos-fast", spectral="spectrum", wavelengths_nm=(440.0, 870.0))
+    p = aj.Params.from_turbidity(2.5)
+    joint = np.asarray(aj.sky_radiance_scans(v, suns, idx, p, m))
+    each = np.asarray(aj.sky_radiance(v, suns[idx], p, m))
+    np.testing.assert_allclose(joint, each, rtol=1e-10)
