@@ -68,5 +68,5 @@ def test_aeronet_haifa_sequence_end_to_end(shared_dir):
     d = res.to_dict()
     assert d["reference"]["ours"]["aod440"]["value"] > 0
     assert d["observation"]["sequence_start"].startswith("2017-09-05T05:46:19")
-    assert len(d["observation"]["wavelengths_nm"]) == 6
+    assert len(d["observation"]["wavelengths_nm"]) == 5  # default channels 440-1020 nm (1640 dropped)
     assert dt.datetime.fromisoformat(ref["time"]).hour == 5
