@@ -18,6 +18,7 @@ import optimistix as optx
 import scipy.optimize
 
 import atmos_jax as aj
+from atmos_jax._render import render_directions
 
 from . import hemisphere_dirs, numpy_reference
 
@@ -31,9 +32,11 @@ def _params(theta, base):
 
 
 def residual(theta, args):
-    """Module-level residual: (model - data) / sigma, flattened."""
+    """Module-level residual: (model - data) / sigma, flattened; the model in 2048-pixel chunks
+    (as ``fitting`` does: about 3x faster Jacobians than one 16k-pixel block on this CPU)."""
     views, sun, data, sigma, base = args
-    return ((aj.sky_radiance(views, sun, _params(theta, base), MODEL) - data) / sigma).reshape(-1)
+    model = render_directions(views, sun, _params(theta, base), MODEL, chunk_pixels=2048)
+    return ((model - data) / sigma).reshape(-1)
 
 
 def run(quick: bool = False) -> dict:

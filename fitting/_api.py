@@ -121,6 +121,43 @@ def _reweighted(obs, theta, args, noise: NoiseModel):
     return eqx.tree_at(lambda o: o.sigma, obs, jnp.asarray(sigma, obs.sigma.dtype))
 
 
+def atmos_jax_model():
+    """The default ``atmos_jax.Model`` (imported late)."""
+    import atmos_jax
+
+    return atmos_jax.Model()
+
+
+AUTO_TOLERANCE = 0.01
+
+
+def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE):
+    """``Model.auto`` for a scene: (model, JSON-able facts about the choice for ``result.json``).
+
+    The cheapest geometry / node count whose maximum relative error on a sample
+    of the scene's own directions (128) at 400, 550 and 700 nm, against the
+    converged reference of the same physics, stays under ``0.8 * tolerance``
+    (see ``atmos_jax._auto``).
+    """
+    import atmos_jax
+
+    # judged on three bands spanning the spectrum (the node/geometry error is smooth in wavelength):
+    # the candidates' compiles and the reference then cost far less than with every colour band
+    proxy = base.replace(spectral="spectrum", wavelengths_nm=(400.0, 550.0, 700.0), solar="flat", camera=None)
+    chosen, info = atmos_jax.Model.auto(scene, tolerance, proxy, return_info=True, max_samples=128)
+    mdl = base.replace(geometry=chosen.geometry, nodes=chosen.nodes, integration=chosen.integration,
+                       sun_path=chosen.sun_path)
+    facts = {"rule": "cheapest (geometry, nodes) with max relative error <= 0.8 x tolerance at 400/550/700 nm on "
+                      "the scene's sampled directions against a spherical, nested-quadrature 256x128-node float64 "
+                      "reference",
+             "tolerance": tolerance, "met": bool(info["ok"]), "error_max": float(info["error_max"]),
+             "error_rms": float(info["error_rms"]), "n_samples": int(info["n_samples"]),
+             "geometry": mdl.geometry, "nodes": mdl.nodes,
+             "candidates": [{"geometry": c["model"].geometry, "nodes": c["model"].nodes,
+                             "error_max": float(c["error_max"])} for c in info["candidates"]]}
+    return mdl, facts
+
+
 def image_model(base, color_space: str = "linear-srgb", color_camera: str | None = None):
     """The base Model with the spectral fields of a photo's colour space (solar-weighted colours)."""
     spectral = {"linear-srgb": "linear-srgb", "srgb": "linear-srgb", "xyz": "xyz", "camera": "camera"}[color_space]
@@ -187,9 +224,14 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
 
         inputs[str(mpath)] = file_sha256(mpath)
     usable = validate_image(img, user_mask)
-    base = model if not isinstance(model, (str, type(None))) else choose_model(
-        model, {"kind": "image", "sun_zenith_deg": sc.sun_zenith_deg})
-    mdl = image_model(base, sc.color_space, sc.color_camera)
+    auto_info = None
+    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+        mdl, auto_info = auto_model(image_model(atmos_jax_model(), sc.color_space, sc.color_camera),
+                                    {"sun_dir": _sun_vector(sc), "camera": camera})
+    else:
+        base = model if not isinstance(model, (str, type(None))) else choose_model(
+            model, {"kind": "image", "sun_zenith_deg": sc.sun_zenith_deg})
+        mdl = image_model(base, sc.color_space, sc.color_camera)
     calibrated = bool(sc.calibrated)
     dirs = np.asarray(camera.directions(), float)
     valid = np.asarray(camera.valid_mask(), bool)
@@ -205,6 +247,10 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
                  "evaluation" if not calibrated else "calibrated photo: no exposure fitted")
     facts = {"image_shape": list(img.shape), "noise": noise.describe(), "sun_cone_deg": sun_cone_deg,
              "scene": sc.to_dict(), "color_space": sc.color_space}
+    if auto_info is not None:
+        facts["model_choice"] = auto_info
+        notes.append(f"model auto: {mdl.geometry}, {mdl.nodes} nodes; estimated max relative error "
+                     f"{auto_info['error_max']:.2e} on {auto_info['n_samples']} of the scene's directions")
     res = fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
                           multistart=multistart, max_steps=max_steps, fixed_reason=_WHY_FIXED_IMAGE, notes=notes,
                           observation_facts=facts, inputs=inputs, argv=argv,
