@@ -73,11 +73,15 @@ def test_render_is_differentiable_wrt_params():
 
 
 def test_large_panorama_renders_in_float32():
+    # the real model (cheap configuration) over a 4096x2048 panorama, chunked
+    import atmos_jax
+
     cam = EquirectangularCamera(4096, 2048, yaw_deg=np.float32(0.0))
-    params = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), PARAMS)
-    image = render(cam, SUN.astype(jnp.float32), params, StandInModel(n_channels=1), chunk_pixels=1 << 18,
-                   radiance_fn=stand_in_sky)
-    assert image.shape == (2048, 4096, 1) and image.dtype == jnp.float32
+    params = atmos_jax.Params.from_turbidity(3.0).astype(jnp.float32)
+    model = atmos_jax.Model(geometry="plane-parallel", nodes=4)
+    image = render(cam, SUN.astype(jnp.float32), params, model, chunk_pixels=1 << 18)
+    assert image.shape == (2048, 4096, 3) and image.dtype == jnp.float32
+    assert bool(jnp.all(image >= 0))
     assert bool(jnp.all(jnp.isfinite(image)))
     assert float(image[-1].max()) == 0.0 and float(image[0].min()) > 0.0   # below / above the horizon
 
