@@ -14,6 +14,14 @@ Default free parameters (and why, recorded in the result):
 * absolute / per-TOA spectra: ``c, v, g`` (the absolute level fixes c*K;
   the angular shape near the sun fixes g); relative spectra: ``c, v``.
 
+Aerosol absorption: ``ssa`` (``Params.aerosol_ssa``) is fixed at 1 by default
+(no absorption, as before). ``ssa=0.9`` (or ``fixed={"ssa": 0.9}``) fixes it,
+``ssa="free"`` (or ``"ssa"`` in ``free``) fits it in [0.5, 1]; ``fit_aeronet``
+also takes ``ssa="aeronet"`` (AERONET's own ssa440 from the matched inversion:
+a comparison mode that uses AERONET's product as an input). The reported AOD is
+always the extinction AOD (scattering / ssa); with ssa = 1 it equals the
+scattering AOD that sky radiance measures.
+
 Example:
     >>> import jax; jax.config.update("jax_enable_x64", True)
     >>> res = fit_image("sky.exr", "scene.json")                  # doctest: +SKIP
@@ -33,7 +41,7 @@ from ._errors import InputError
 from ._least_squares import make_args, solve
 from ._observation import (DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, choose_model, image_observation,
                            spectra_observation)
-from ._parameters import DEFAULT_FIXED, DEFAULT_START, FreeParameters, parse_free
+from ._parameters import BOUNDS, DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, parse_free
 from ._result import FitResult, provenance
 
 __all__ = ["fit_image", "fit_spectra", "fit_aeronet", "fit_observation", "sample_posterior",
@@ -63,7 +71,7 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
 
     Args:
         obs, info: from ``image_observation`` / ``spectra_observation``.
-        free: names to fit (any subset of c, v, K, p_n, g).
+        free: names to fit (any subset of c, v, K, p_n, g, ssa).
         model: ``atmos_jax.Model`` (spectral fields matching the data's channels).
         fixed: values of the parameters not fitted (default ``DEFAULT_FIXED``).
         start: starting values {name: value} (default ``DEFAULT_START``).
@@ -100,12 +108,42 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     if info.max_pixels is not None:
         facts["max_pixels"] = info.max_pixels
     facts.update(observation_facts or {})
-    fixed_out = {n: float(fixed_all[n]) for n in ("c", "v", "K", "p_n", "g") if n not in fp.names}
+    fixed_out = {n: float(fixed_all[n]) for n in PARAMETER_ORDER if n not in fp.names}
     return FitResult(status=sol.status, success=sol.success, n_steps=sol.n_steps, cost=sol.cost,
                      wall_time_s=time.perf_counter() - t0, model=model.describe(), free=fp.names, fixed=fixed_out,
                      fixed_reason=fixed_reason, diagnostics=diag, observation=facts, theta=sol.theta,
                      notes=list(notes) + list(info.notes), provenance=provenance(inputs, argv), fitted=fitted,
                      observed=observed, args=args, info=info)
+
+
+def apply_ssa(ssa, free: tuple, fixed: dict | None) -> tuple[tuple, dict | None, str | None]:
+    """(free, fixed, note) with the ``ssa`` option applied.
+
+    ``ssa``: None (keep ``free`` / ``fixed``: ssa fixed at ``fixed["ssa"]`` or 1), a number in (0, 1]
+    (fixed there), or ``"free"`` (added to the free set, box [0.5, 1]).
+
+    Raises:
+        InputError: another word, a number outside (0, 1], or a fixed ssa while ``free`` names ssa.
+    """
+    if ssa is None:
+        return free, fixed, None
+    if isinstance(ssa, str):
+        word = ssa.strip().lower()
+        if word == "free":
+            lo, hi = BOUNDS["ssa"]
+            return parse_free(tuple(free) + (("ssa",) if "ssa" not in free else ())), fixed, \
+                f"ssa free (box {lo:g}..{hi:g})"
+        try:
+            ssa = float(word)
+        except ValueError:
+            raise InputError(f"ssa {ssa!r} is neither a number nor 'free'",
+                             "give a single-scattering albedo in (0, 1], e.g. 0.9, or 'free'") from None
+    ssa = float(ssa)
+    if not (0.0 < ssa <= 1.0):
+        raise InputError(f"ssa {ssa:g} is outside (0, 1]", "give a single-scattering albedo in (0, 1], e.g. 0.9")
+    if "ssa" in free:
+        raise InputError(f"ssa is both fixed ({ssa:g}) and free", "drop ssa from the free list, or give ssa free")
+    return free, dict(fixed or {}, ssa=ssa), f"ssa fixed at {ssa:g}"
 
 
 def _reweighted(obs, theta, args, noise: NoiseModel):
@@ -175,7 +213,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
               noise: NoiseModel = NoiseModel(), gains: bool = False, robust: str = "none",
               robust_scale: float = 3.0, max_pixels: int = DEFAULT_MAX_PIXELS,
               sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0, fixed=None, start=None,
-              max_steps: int = 100, seed: int = 0, argv=None) -> FitResult:
+              max_steps: int = 100, seed: int = 0, ssa=None, argv=None) -> FitResult:
     """Fit a sky photograph (uncalibrated unless the scene says ``"calibrated": true``).
 
     Args:
@@ -187,6 +225,8 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
         noise: :class:`NoiseModel`; gains: fit one exposure per channel (white balance).
         robust: ``none``, ``huber`` or ``cauchy`` (residual scale ``robust_scale`` sigmas).
         max_pixels: pixel budget (subsampled, seeded); sun_cone_deg: masked radius around the sun.
+        ssa: None (fixed at 1 or ``fixed["ssa"]``), a value in (0, 1] (fixed), or ``"free"``
+            (degenerate with the exposure of an uncalibrated photo: a warning says so).
 
     Returns:
         :class:`FitResult` (``result.info.mask`` marks the pixels used).
@@ -241,8 +281,11 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
                                   sun_cone_deg=sun_cone_deg, seed=seed)
     free = parse_free(free) if free is not None else DEFAULT_FREE_IMAGE
     notes = []
-    if free == DEFAULT_FREE_IMAGE:
+    if free == DEFAULT_FREE_IMAGE and ssa is None:
         notes.append(f"default free set c, v for a photo; fixed: {_WHY_FIXED_IMAGE}")
+    free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
+    if ssa_note:
+        notes.append(ssa_note)
     notes.append("exposure profiled out in closed form (weighted linear least squares) on every residual "
                  "evaluation" if not calibrated else "calibrated photo: no exposure fitted")
     facts = {"image_shape": list(img.shape), "noise": noise.describe(), "sun_cone_deg": sun_cone_deg,
@@ -313,7 +356,7 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
                 noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = "none",
                 robust_scale: float = 3.0, sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0,
                 fixed=None, start=None, max_steps: int = 100,
-                multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE, argv=None) -> FitResult:
+                multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE, ssa=None, argv=None) -> FitResult:
     """Fit sky radiance spectra (CSV path or ``SkySpectra``) with a scene giving sun and units.
 
     ``bandwidth_nm``: the spectral averaging width used for the solar irradiance
@@ -323,6 +366,7 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     ``Model.multiple_scattering`` (default ``sos-fast``: single scattering misses
     ~50 % of the sky at 400 nm but ~12 % at 870 nm, which a fit turns into a too
     steep spectrum); None or relative data keep the named model's setting.
+    ``ssa``: None (fixed at 1 or ``fixed["ssa"]``), a value in (0, 1] (fixed), or ``"free"``.
     """
     require_float64()
     import atmos_jax
@@ -345,6 +389,9 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     notes.append(f"multiple scattering {mdl_ms(mdl)}")
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
     free = parse_free(free) if free is not None else default
+    free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
+    if ssa_note:
+        notes.append(ssa_note)
     inputs = {str(sp.path): sp.sha256} if sp.path else {}
     facts = {"units": sc.radiance_units or "relative", "bandwidth_nm": bw, "noise": noise.describe(),
              "sun_cone_deg": sun_cone_deg, "scene": sc.to_dict(), "wavelengths_nm": list(info.wavelengths_nm)}
@@ -357,7 +404,7 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                 noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = AERONET_ROBUST,
                 sun_cone_deg: float = AERONET_MIN_SCATTERING_DEG, fixed=None, max_steps: int = 100,
                 channels_nm=AERONET_CHANNELS_NM, multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE,
-                argv=None) -> list[FitResult]:
+                ssa=None, argv=None) -> list[FitResult]:
     """Fit AERONET almucantar/principal-plane sequences (all wavelengths together, absolute radiances).
 
     Defaults (measured on the Haifa 2017 sequences, ``benchmarks/real_data.py``):
@@ -374,6 +421,11 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         channels_nm: nominal AERONET channels to fit (None: all in the file).
         multiple_scattering: ``Model.multiple_scattering`` applied when ``model`` is a
             name (``auto|fast|accurate|JSON`` without that field); a ``Model`` object is used as given.
+        ssa: None (fixed at 1 or ``fixed["ssa"]``: the AOD then equals the scattering AOD), a value in
+            (0, 1] (fixed), ``"free"`` (weakly separated from the AOD: the warnings give the correlation),
+            or ``"aeronet"``: fixed at AERONET's own ssa440 of the matched inversion (AERONET's product
+            used as an INPUT, labelled so in notes and ``observation["ssa_source"]``; 1 with a note when
+            no inversion matched).
 
     Returns:
         One :class:`FitResult` per sequence, with ``reference`` holding AERONET's own
@@ -420,21 +472,46 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                      f"masked; robust loss {robust}; multiple scattering {mdl_ms(base)}")
         mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
         names = parse_free(free) if free is not None else DEFAULT_FREE_ABSOLUTE
-        facts = {"units": "W m-2 sr-1 nm-1", "bandwidth_nm": bandwidth_nm, "noise": noise.describe(),
+        names, fixed_q, ssa_source = _aeronet_ssa(ssa, q, names, fixed, notes)
+        facts = {"ssa_source": ssa_source, "units": "W m-2 sr-1 nm-1", "bandwidth_nm": bandwidth_nm, "noise": noise.describe(),
                  "sun_cone_deg": sun_cone_deg, "channels_nm": None if keep_nm is None else sorted(keep_nm),
                  "site": vars(q.site), "kind": q.kind,
                  "sequence_start": q.start_time.isoformat(), "wavelengths_nm": list(info.wavelengths_nm)}
-        res = fit_observation(obs, info, free=names, model=mdl, fixed=fixed, solver=solver, max_steps=max_steps,
+        res = fit_observation(obs, info, free=names, model=mdl, fixed=fixed_q, solver=solver, max_steps=max_steps,
                               notes=notes, observation_facts=facts, inputs=inputs, argv=argv)
         res.reference = _aeronet_reference(q, res)
         out.append(res)
     return out
 
 
+def _aeronet_ssa(ssa, q, names, fixed, notes: list):
+    """(free names, fixed, ssa source in words) for ``fit_aeronet``'s ``ssa`` option on sequence ``q``."""
+    if isinstance(ssa, str) and ssa.strip().lower() == "aeronet":
+        inv = q.inversion
+        value = None if inv is None else (inv.ssa or {}).get(441)
+        if value is None:
+            notes.append("ssa=aeronet but no AERONET inversion (ssa440) matched this sequence: ssa fixed at 1")
+            return names, dict(fixed or {}, ssa=1.0), "default 1 (ssa=aeronet asked, no AERONET ssa440 matched)"
+        if "ssa" in names:
+            raise InputError("ssa is both free and fixed to AERONET's ssa440", "drop ssa from the free list")
+        notes.append(f"ssa fixed at AERONET's own ssa440 = {value:.3f} of the inversion at {inv.time.isoformat()}: "
+                     "AERONET's product is used as an INPUT (comparison mode, not an independent retrieval)")
+        return names, dict(fixed or {}, ssa=float(value)), "AERONET inversion ssa440 (input from AERONET's product)"
+    names, fixed_q, note = apply_ssa(ssa, names, fixed)
+    if note:
+        notes.append(note)
+    if "ssa" in names:
+        return names, fixed_q, "fitted"
+    value = float((fixed_q or {}).get("ssa", DEFAULT_FIXED["ssa"]))
+    return names, fixed_q, f"fixed {value:g}" + (" (default: no absorption; AOD = scattering AOD)"
+                                                 if ssa is None and value == 1.0 else "")
+
+
 def _aeronet_reference(q, res) -> dict:
     inv = q.inversion
     ours = {"alpha440_870": res.diagnostics.derived["angstrom_exponent_440_870"],
-            "aod440": res.diagnostics.derived["aod_440"]}
+            "aod440": res.diagnostics.derived["aod_440"],  # extinction AOD (1/ssa included)
+            "scattering_aod440": res.diagnostics.derived["scattering_aod_440"]}
     ref = {"source": "AERONET V2 almucantar inversion (.ssa/.pfn)", "available": inv is not None,
            "ours": {k: {"value": v[0], "std": v[1]} for k, v in ours.items()}}
     if inv is not None:

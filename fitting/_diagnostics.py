@@ -11,7 +11,11 @@ Jacobian, whose ``(J^T J)^-1`` equals the marginal block of the joint
 
 Derived quantities (delta method through ``jax.jacfwd``): Angstrom exponent
 ``v - 2``, the photometer-style 440/870 nm Angstrom exponent, AOD at 440, 550
-and 870 nm, Preetham turbidity and the Rayleigh optical depth at 550 nm.
+and 870 nm, Preetham turbidity and the Rayleigh optical depth at 550 nm. The
+AODs are *extinction* optical depths (``atmos_jax.aerosol_optical_depth``,
+scattering / ssa: what a sun photometer measures); ``scattering_aod_440`` =
+ssa x AOD(440) is what sky radiance alone constrains best. With ssa fixed at 1
+(the default) the two are equal.
 
 Example:
     >>> d = diagnose(args, theta, cost=12.0)     # doctest: +SKIP
@@ -29,13 +33,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._least_squares import FitArgs, predicted_radiance, robust_transform
-from ._parameters import C_UNIT
+from ._parameters import C_UNIT, params_kwargs
 
 __all__ = ["Diagnostics", "diagnose", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES"]
 
 AOD_WAVELENGTHS_NM = (440, 550, 870)
 DERIVED_NAMES = ("angstrom_exponent", "angstrom_exponent_440_870", "aod_440", "aod_550", "aod_870",
-                 "turbidity", "rayleigh_optical_depth_550nm")
+                 "turbidity", "rayleigh_optical_depth_550nm", "scattering_aod_440")
 CONDITION_LIMIT = 1e6
 CORRELATION_LIMIT = 0.95
 
@@ -83,14 +87,14 @@ def coordinate_name(name: str) -> str:
 
 
 def derived_quantities(values: dict, base_params=None) -> jnp.ndarray:
-    """Vector of ``DERIVED_NAMES`` for physical {c, v, K, p_n, g} (others from ``base_params``)."""
+    """Vector of ``DERIVED_NAMES`` for physical {c, v, K, p_n, g, ssa} (others from ``base_params``)."""
     import atmos_jax
 
-    p = (base_params or atmos_jax.Params()).replace(**values)
-    aod = [atmos_jax.aerosol_optical_depth(p, w * 1e-9) for w in AOD_WAVELENGTHS_NM]
+    p = (base_params or atmos_jax.Params()).replace(**params_kwargs(values))
+    aod = [atmos_jax.aerosol_optical_depth(p, w * 1e-9) for w in AOD_WAVELENGTHS_NM]  # extinction (1/ssa)
     alpha_photometer = jnp.log(aod[0] / aod[2]) / jnp.log(870.0 / 440.0)
     return jnp.stack([atmos_jax.angstrom_exponent(p), alpha_photometer, *aod, atmos_jax.turbidity(p),
-                      atmos_jax.rayleigh_optical_depth(p, 550e-9)])
+                      atmos_jax.rayleigh_optical_depth(p, 550e-9), aod[0] * p.aerosol_ssa])
 
 
 def _correlation(cov: np.ndarray) -> np.ndarray:
@@ -195,6 +199,16 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     if "p_n" in names and args.obs.exposure != "fixed":
         warnings.append("p_n is free but the photo is uncalibrated: p_n scales the Rayleigh brightness, which "
                         "the fitted exposure absorbs, so p_n is (nearly) degenerate with the exposure")
+    if "ssa" in names and args.obs.exposure != "fixed":
+        warnings.append("ssa is free but the data are uncalibrated: absorption dims the whole sky, which the "
+                        "fitted exposure absorbs, so ssa is (nearly) degenerate with the exposure; fix ssa "
+                        "(--ssa VALUE) unless the data are absolute")
+    if "ssa" in names and "c" in names:
+        i, k = names.index("c"), names.index("ssa")
+        warnings.append(f"ssa and the AOD are both free: sky radiance constrains mainly ssa x AOD, so they are "
+                        f"weakly separated (correlation of log AOD(550) and ssa {corr_u[i, k]:+.3f}; extinction "
+                        f"AOD(440) {derived['aod_440'][0]:.3f} +- {derived['aod_440'][1]:.3f}, scattering AOD(440) "
+                        f"{derived['scattering_aod_440'][0]:.3f} +- {derived['scattering_aod_440'][1]:.3f})")
     for nm in free.at_bound(theta):
         warnings.append(f"{nm} = {values[nm]:.4g} is at a bound of its box; the data push it outside, its std "
                         "is not meaningful (check the model, mask, or units)")

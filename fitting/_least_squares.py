@@ -36,7 +36,7 @@ from jaxtyping import Array, Float, Int
 
 from ._errors import InputError
 from ._observation import Observation
-from ._parameters import PARAMETER_ORDER, FreeParameters
+from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, params_kwargs
 
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
            "result_message", "LSQSolution", "make_args"]
@@ -51,7 +51,7 @@ class FitArgs(eqx.Module):
 
     Attributes:
         obs: the :class:`~fitting._observation.Observation` (arrays).
-        fixed: (5,) values of c, v, K, p_n, g used where not free (c in physical units).
+        fixed: (6,) values of c, v, K, p_n, g, ssa used where not free (c in physical units).
         suns: (U, 3) the distinct sun directions of the rows; sun_index: (N,) which one each row has.
         free: :class:`~fitting._parameters.FreeParameters` (static).
         model: ``atmos_jax.Model`` (static).
@@ -66,13 +66,13 @@ class FitArgs(eqx.Module):
 
 
     def fixed_dict(self) -> dict:
-        """{name: fixed value} of c, v, K, p_n, g (traced arrays inside jit)."""
+        """{name: fixed value} of c, v, K, p_n, g, ssa (traced arrays inside jit)."""
         return {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
 
 
 def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> FitArgs:
-    """Build :class:`FitArgs` (``fixed``: {name: value}, c physical)."""
-    vec = jnp.asarray([float(fixed[n]) for n in PARAMETER_ORDER], jnp.result_type(float))
+    """Build :class:`FitArgs` (``fixed``: {name: value}, c physical; missing names take ``DEFAULT_FIXED``)."""
+    vec = jnp.asarray([float(fixed.get(n, DEFAULT_FIXED[n])) for n in PARAMETER_ORDER], jnp.result_type(float))
     suns, index = np.unique(np.asarray(obs.sun_dirs), axis=0, return_inverse=True)
     return FitArgs(obs=obs, fixed=vec, suns=jnp.asarray(suns, vec.dtype), sun_index=jnp.asarray(index.reshape(-1)),
                    free=free, model=model)
@@ -84,7 +84,7 @@ def params_from_theta(theta: Float[Array, " n"], args: FitArgs):
 
     vals = args.fixed_dict()
     vals.update(args.free.values(theta, vals))
-    return atmos_jax.Params(**vals)
+    return atmos_jax.Params(**params_kwargs(vals))
 
 
 def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, "N C"]:

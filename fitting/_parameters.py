@@ -1,11 +1,14 @@
 """Free parameters, their bounds and the smooth unbounded coordinates the solvers work in.
 
-Each fittable parameter of :class:`atmos_jax.Params` (``c, v, K, p_n, g``)
-has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it:
+Each fittable parameter of :class:`atmos_jax.Params` (``c, v, K, p_n, g`` and
+``ssa`` = ``Params.aerosol_ssa``) has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it:
 
-* ``c``: ``u = log(AOD(550 nm))``, the aerosol optical depth that ``c`` gives
-  at the current ``v`` and ``K`` (``atmos_jax.aerosol_optical_depth``), box
-  AOD 0.001 ... 3. Eq. (12) with Smits' unit correction makes c's meaning
+* ``c``: ``u = log(AOD(550 nm))``, the *extinction* aerosol optical depth that
+  ``c`` gives at the current ``v``, ``K`` and ``ssa``
+  (``atmos_jax.aerosol_optical_depth`` = ``beta_M H_M / ssa``), box
+  AOD 0.001 ... 3. ``c`` itself stays the scattering coefficient (sky brightness
+  ~ ssa x AOD), so at a fixed coordinate ``c = AOD(550) * ssa / aod_per_unit_c(v, K)``:
+  with ssa = 1 (the default) nothing changes. Eq. (12) with Smits' unit correction makes c's meaning
   depend steeply on v (at v = 3.3 the same AOD needs ~300x the c of v = 4), so
   c itself is hopelessly correlated with v; log AOD(550) is well scaled and
   nearly orthogonal to v. At v = 4 the box is c ~ 7e-19 ... 2e-15 (the seed's
@@ -13,7 +16,8 @@ has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it:
 * ``v``: 2 ... 5 (Angstrom exponent 0 ... 3);
 * ``K``: 0.656 ... 0.69 (the seed's range, Preetham's K at 400 ... 800 nm);
 * ``p_n``: 0 ... 0.1 (far below the King-factor pole at 6/7);
-* ``g``: 0 ... 0.95 (Henyey-Greenstein asymmetry, forward scattering).
+* ``g``: 0 ... 0.95 (Henyey-Greenstein asymmetry, forward scattering);
+* ``ssa``: 0.5 ... 1.0 (aerosol single-scattering albedo; default fixed at 1 = no absorption).
 
 The solver's unbounded variable ``theta`` maps onto the box by a scaled
 logistic, ``u = lo + (hi - lo) * sigmoid(theta)``. The MCMC prior is uniform
@@ -39,20 +43,24 @@ from jaxtyping import Array, Float
 
 from ._errors import InputError
 
-__all__ = ["BOUNDS", "C_UNIT", "TYPICAL_C_RANGE", "FreeParameters", "parse_free", "DEFAULT_FIXED", "aod_per_unit_c"]
+__all__ = ["BOUNDS", "C_UNIT", "TYPICAL_C_RANGE", "FreeParameters", "parse_free", "DEFAULT_FIXED", "aod_per_unit_c",
+           "params_kwargs", "PARAMS_FIELD"]
 
-PARAMETER_ORDER = ("c", "v", "K", "p_n", "g")
+PARAMETER_ORDER = ("c", "v", "K", "p_n", "g", "ssa")
+#: fitting names that differ from the ``atmos_jax.Params`` field
+PARAMS_FIELD = {"ssa": "aerosol_ssa"}
 C_UNIT = 1e-17
 #: hard boxes in physical units
-BOUNDS = {"aod550": (1e-3, 3.0), "v": (2.0, 5.0), "K": (0.656, 0.69), "p_n": (0.0, 0.1), "g": (0.0, 0.95)}
+BOUNDS = {"aod550": (1e-3, 3.0), "v": (2.0, 5.0), "K": (0.656, 0.69), "p_n": (0.0, 0.1), "g": (0.0, 0.95),
+          "ssa": (0.5, 1.0)}
 #: the seed's range for c (documentation / multi-start seeds, not a prior)
 TYPICAL_C_RANGE = (6e-17, 25e-17)
 #: values used for fixed parameters unless the caller gives others
-DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76}
+DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76, "ssa": 1.0}
 #: a typical starting point (turbidity 3, v 3.5)
-DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7}
+DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7, "ssa": 0.9}
 TYPICAL_AOD_RANGE = (0.05, 0.5)
-UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1"}
+UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1", "ssa": "1"}
 
 
 def parse_free(names) -> tuple[str, ...]:
@@ -79,11 +87,16 @@ def parse_free(names) -> tuple[str, ...]:
     return tuple(n for n in PARAMETER_ORDER if n in names)
 
 
-def aod_per_unit_c(v, K):
-    """AOD(550 nm) per unit c at Junge exponent v and Mie factor K (default scale height, ssa 1)."""
+def aod_per_unit_c(v, K, ssa=1.0):
+    """Extinction AOD(550 nm) per unit c at Junge exponent v, Mie factor K and ssa (default scale height)."""
     import atmos_jax
 
-    return atmos_jax.aerosol_optical_depth(atmos_jax.Params(c=1.0, v=v, K=K), 550e-9)
+    return atmos_jax.aerosol_optical_depth(atmos_jax.Params(c=1.0, v=v, K=K, aerosol_ssa=ssa), 550e-9)
+
+
+def params_kwargs(values: dict) -> dict:
+    """{fitting name: value} -> ``atmos_jax.Params`` keyword arguments (``ssa`` -> ``aerosol_ssa``)."""
+    return {PARAMS_FIELD.get(k, k): v for k, v in values.items()}
 
 
 def _box(name: str) -> tuple[float, float]:
@@ -98,7 +111,7 @@ class FreeParameters:
     """Which parameters are free (static, hashable) and how theta maps to them.
 
     Attributes:
-        names: free names in canonical order (subset of ``c, v, K, p_n, g``).
+        names: free names in canonical order (subset of ``c, v, K, p_n, g, ssa``).
         lower, upper: boxes on the coordinates ``u`` (log(c/1e-17) for ``c``).
 
     Example:
@@ -126,14 +139,15 @@ class FreeParameters:
         return lo + (hi - lo) * jax.nn.sigmoid(theta)
 
     def values(self, theta: Float[Array, " n"], fixed: dict | None = None) -> dict:
-        """Physical values {name: scalar} (c in its physical units); ``fixed`` gives v, K when not free."""
+        """Physical values {name: scalar} (c in its physical units); ``fixed`` gives v, K, ssa when not free."""
         u = self.coordinates(theta)
         out = {n: u[i] for i, n in enumerate(self.names) if n != "c"}
         if "c" in self.names:
             ref = dict(DEFAULT_FIXED, **(fixed or {}))
             v = out.get("v", ref["v"])
             k = out.get("K", ref["K"])
-            out["c"] = jnp.exp(u[self.names.index("c")]) / aod_per_unit_c(v, k)
+            ssa = out.get("ssa", ref["ssa"])
+            out["c"] = jnp.exp(u[self.names.index("c")]) / aod_per_unit_c(v, k, ssa)
         return {n: out[n] for n in self.names}
 
     def value_vector(self, theta: Float[Array, " n"], fixed: dict | None = None) -> Float[Array, " n"]:
@@ -142,14 +156,15 @@ class FreeParameters:
         return jnp.stack([vals[n] / (C_UNIT if n == "c" else 1.0) for n in self.names])
 
     def theta_from_values(self, values: dict) -> Float[Array, " n"]:
-        """Inverse map (values: c or aod550, and v, K as needed); clipped 1e-9 of the box inside."""
+        """Inverse map (values: c or extinction aod550, and v, K, ssa as needed); clipped 1e-9 of the box inside."""
         ref = dict(DEFAULT_FIXED, **values)
         out = []
         for n, lo, hi in zip(self.names, self.lower, self.upper):
             if n == "c":
                 aod = values.get("aod550")
                 if aod is None:
-                    aod = float(ref["c"]) * float(aod_per_unit_c(float(ref["v"]), float(ref["K"])))
+                    aod = float(ref["c"]) * float(aod_per_unit_c(float(ref["v"]), float(ref["K"]),
+                                                                 float(ref["ssa"])))
                 u = math.log(max(float(aod), 1e-300))
             else:
                 u = float(values[n])

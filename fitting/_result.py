@@ -2,8 +2,9 @@
 
 :class:`FitResult` holds everything one fit reports; :meth:`FitResult.to_dict`
 gives the schema exactly (``status``, ``n_steps``, ``cost``, ``wall_time_s``,
-``model``, ``free``, ``estimates`` with ``c, v, K, p_n`` (and ``g``) always
-present and fixed ones marked ``"fixed": true``, ``derived``, ``diagnostics``,
+``model``, ``free``, ``estimates`` with ``c, v, K, p_n`` (and ``g``, ``ssa``) always
+present and fixed ones marked ``"fixed": true``, ``derived`` (``aod`` is the
+extinction AOD, i.e. includes 1/ssa; ``scattering_aod_440`` = ssa x AOD(440)), ``diagnostics``,
 ``provenance``; ``posterior`` after MCMC; ``reference`` for AERONET).
 :func:`write_json` writes atomically (temporary file + ``os.replace``); JSON has
 no NaN: non-finite numbers are written as ``null``.
@@ -27,7 +28,7 @@ import tempfile
 import numpy as np
 
 from ._diagnostics import AOD_WAVELENGTHS_NM, Diagnostics
-from ._parameters import PARAMETER_ORDER
+from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER
 
 __all__ = ["FitResult", "write_json", "to_jsonable", "provenance"]
 
@@ -130,8 +131,9 @@ class FitResult:
 
     @property
     def estimates(self) -> dict:
-        """{name: value} of all five parameters (free ones fitted)."""
-        out = dict(self.fixed)
+        """{name: value} of all six parameters (free ones fitted)."""
+        out = {n: DEFAULT_FIXED[n] for n in PARAMETER_ORDER if n not in self.free}
+        out.update(self.fixed)
         out.update(self.diagnostics.values)
         return out
 
@@ -143,7 +145,8 @@ class FitResult:
             if name in self.free:
                 est[name] = _pair(d.values[name], d.std[name])
             else:
-                est[name] = {"value": self.fixed[name], "std": 0.0, "fixed": True, "why": self.fixed_reason}
+                est[name] = {"value": self.fixed.get(name, DEFAULT_FIXED[name]), "std": 0.0, "fixed": True,
+                             "why": self.fixed_reason}
         dv = d.derived
         derived = {
             "angstrom_exponent": _pair(*dv["angstrom_exponent"]),
@@ -151,14 +154,17 @@ class FitResult:
             "aod": {str(w): _pair(*dv[f"aod_{w}"]) for w in AOD_WAVELENGTHS_NM},
             "turbidity": _pair(*dv["turbidity"]),
             "rayleigh_optical_depth_550nm": _pair(*dv["rayleigh_optical_depth_550nm"]),
+            "aod_definition": "extinction (scattering / ssa, as a sun photometer measures)",
         }
+        if "scattering_aod_440" in dv:
+            derived["scattering_aod_440"] = _pair(*dv["scattering_aod_440"])
         exposure = {"values": d.exposure, "std": d.exposure_std,
                     "mode": self.observation.get("exposure")}
         diagnostics = {
             "correlation": {"names": list(d.names), "matrix": d.correlation},
             "covariance": {"names": list(d.names), "matrix": d.covariance},
             "singular_values": d.singular_values,
-            "singular_values_units": "weighted Jacobian w.r.t. the solver coordinates (log AOD550 for c; v, K, p_n, g as they are)",
+            "singular_values_units": "weighted Jacobian w.r.t. the solver coordinates (log AOD550 for c; v, K, p_n, g, ssa as they are)",
             "coordinate_correlation": {"names": [("log_aod550" if n == "c" else n) for n in d.names],
                                        "matrix": d.coordinate_correlation},
             "condition_number": d.condition_number,
@@ -189,7 +195,7 @@ class FitResult:
                 t = f"   (truth {truth[name]:.5g}, pull {(v - truth[name]) / s:+.2f})" if truth and s > 0 else ""
                 lines.append(f"  {name:4s} = {v:.5g} +- {s:.2g}{t}")
             else:
-                lines.append(f"  {name:4s} = {self.fixed[name]:.5g} (fixed)")
+                lines.append(f"  {name:4s} = {self.fixed.get(name, DEFAULT_FIXED[name]):.5g} (fixed)")
         dv = self.diagnostics.derived
         lines.append(f"  Angstrom exponent {dv['angstrom_exponent'][0]:.3f} +- {dv['angstrom_exponent'][1]:.2g}; "
                      f"AOD 440/550/870 = {dv['aod_440'][0]:.3f}/{dv['aod_550'][0]:.3f}/{dv['aod_870'][0]:.3f}"

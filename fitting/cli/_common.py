@@ -39,11 +39,46 @@ def make_parser(command: str, description: str) -> Parser:
                   formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
-def add_fit_options(p: argparse.ArgumentParser, default_free: str) -> None:
-    """Options shared by every fit: free set, model, solver, MCMC, output."""
+def ssa_value(text: str, allow_aeronet: bool = False):
+    """``--ssa`` text -> float in (0, 1], ``"free"`` (or ``"aeronet"``); argparse error otherwise."""
+    word = str(text).strip().lower()
+    words = ("free", "aeronet") if allow_aeronet else ("free",)
+    if word in words:
+        return word
+    try:
+        value = float(word)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or {' / '.join(words)}") from None
+    if not (0.0 < value <= 1.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside (0, 1]")
+    return value
+
+
+def check_ssa(a) -> None:
+    """UsageError when ``--ssa VALUE`` fixes ssa while ``--free`` names it."""
+    if a.ssa is None or a.ssa == "free" or a.free is None:
+        return
+    names = [n.strip() for n in str(a.free).split(",")]
+    if "ssa" in names:
+        raise UsageError(f"--ssa {a.ssa} fixes ssa but --free {a.free} frees it; fix: drop ssa from --free, "
+                         "or give --ssa free")
+
+
+def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: bool = False) -> None:
+    """Options shared by every fit: free set, ssa, model, solver, MCMC, output."""
     g = p.add_argument_group("fit")
-    g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g "
+    g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g,ssa "
                    f"(default {default_free})")
+    if aeronet_ssa:
+        g.add_argument("--ssa", type=lambda t: ssa_value(t, True), metavar="VALUE|free|aeronet",
+                       help="aerosol single-scattering albedo: a value in (0, 1] (fixed), free (fitted in "
+                            "0.5..1), or aeronet (fixed at AERONET's own ssa440 of the matched inversion: "
+                            "uses AERONET's product as an input). Default 1 (no absorption: the AOD is then "
+                            "a scattering AOD)")
+    else:
+        g.add_argument("--ssa", type=ssa_value, metavar="VALUE|free",
+                       help="aerosol single-scattering albedo: a value in (0, 1] (fixed) or free (fitted in "
+                            "0.5..1; degenerate with the exposure of uncalibrated data). Default 1")
     g.add_argument("--model", default="auto", metavar="auto|fast|accurate|JSON",
                    help="forward-model configuration (default auto)")
     g.add_argument("--solver", default="lm", choices=("lm", "dogleg", "gauss-newton", "bfgs"),

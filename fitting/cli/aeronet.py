@@ -13,7 +13,7 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
+from ._common import add_fit_options, check_out_dir, check_ssa, command_line, make_parser, progress, run_guarded, write_outputs
 
 
 def build_parser():
@@ -26,7 +26,7 @@ def build_parser():
                    help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
     p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
                    help="multiple scattering for a --model given by name (default sos-fast)")
-    add_fit_options(p, "c,v,g")
+    add_fit_options(p, "c,v,g", aeronet_ssa=True)
     # AERONET defaults (benchmarks/real_data.py): HG cannot follow the aureole inside 10 deg; Cauchy drops outliers
     p.set_defaults(robust="cauchy", sun_cone=10.0)
     for act in p._actions:
@@ -55,6 +55,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
+    check_ssa(a)
     out = check_out_dir(a.out, a.force)
     from ._common import enable_float64
 
@@ -74,7 +75,7 @@ def _main(argv) -> int:
         (res,) = fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
                              noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
                              sun_cone_deg=a.sun_cone, channels_nm=_channels(a.channels),
-                             multiple_scattering=a.multiple_scattering,
+                             multiple_scattering=a.multiple_scattering, ssa=a.ssa,
                              argv=command_line("aeronet", argv))
         res.provenance["inputs"] = {str(a.path): sha}
         sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
@@ -83,8 +84,9 @@ def _main(argv) -> int:
         ours = ref["ours"]
         theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}"
                   if ref["available"] else "no AERONET inversion matched")
-        progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: {res.status}; ours alpha440-870 "
-                 f"{ours['alpha440_870']['value']:.3f} +- {ours['alpha440_870']['std']:.3f}, AOD440 "
+        progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: {res.status}; ssa {res.observation['ssa_source']}; "
+                 f"ours alpha440-870 "
+                 f"{ours['alpha440_870']['value']:.3f} +- {ours['alpha440_870']['std']:.3f}, extinction AOD440 "
                  f"{ours['aod440']['value']:.3f} +- {ours['aod440']['std']:.3f}; {theirs}")
         if len(seqs) == 1:
             print(res.summary())

@@ -14,7 +14,7 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
+from ._common import add_fit_options, check_out_dir, check_ssa, command_line, make_parser, progress, run_guarded, write_outputs
 
 DESCRIPTION = __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1]
 
@@ -136,6 +136,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
+    check_ssa(a)
     out = check_out_dir(a.out, a.force)
     from ._common import enable_float64
 
@@ -154,7 +155,7 @@ def _main(argv) -> int:
              "compiles, ~30 s) ...")
     res = fit_image(img, scene, mask=a.mask, free=a.free, model=a.model, solver=a.solver, noise=noise,
                     gains=a.gains, robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
-                    multistart=a.multistart, argv=command_line("image", argv))
+                    multistart=a.multistart, ssa=a.ssa, argv=command_line("image", argv))
     res.noise = noise
     write_outputs(res, out, force=a.force, image_outputs=image_outputs(res, a.force),
                   mcmc=(a.walkers, a.steps) if a.mcmc else None)

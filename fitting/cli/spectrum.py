@@ -13,7 +13,7 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
+from ._common import add_fit_options, check_out_dir, check_ssa, command_line, make_parser, progress, run_guarded, write_outputs
 
 
 def build_parser():
@@ -37,6 +37,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
+    check_ssa(a)
     out = check_out_dir(a.out, a.force)
     from ._common import enable_float64
 
@@ -48,7 +49,7 @@ def _main(argv) -> int:
     res = fit_spectra(a.path, a.scene, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
                       noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
                       sun_cone_deg=a.sun_cone, multistart=a.multistart,
-                      multiple_scattering=a.multiple_scattering, argv=command_line("spectrum", argv))
+                      multiple_scattering=a.multiple_scattering, ssa=a.ssa, argv=command_line("spectrum", argv))
     write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")
