@@ -13,6 +13,11 @@ Parts:
   inversion, fitted with ``fit_aeronet``'s defaults; ours alpha(440-870) and AOD(440) vs AERONET's
   alpha440-870 and tau440. Our sky-only AOD is really a *scattering* optical depth (the model's
   ``aerosol_ssa`` is 1 and sky radiance scales with ssa x tau), so AERONET's ssa440 x tau440 is listed too.
+* ``ssa``: the 2017-05 and 2017-09 sequences with an inversion, ``fit_aeronet`` defaults with the aerosol
+  single-scattering albedo fixed at 1 (the default), fixed at 0.9, free, and fixed at AERONET's own
+  ssa440 (``ssa="aeronet"``: AERONET's product used as an input, a comparison mode). Our AOD440 is the
+  extinction AOD (scattering / ssa). Run alone: ``--skip ablation,aeronet,kider`` (parts not run keep
+  their previous results in the written files).
 * ``kider``: the Kider et al. 2013-05-27 11:45 scan (``examples/kider_to_csv.py``) with and without
   multiple scattering, to compare with Egbert's AERONET values (alpha ~0.9-1.1, tau440 ~0.12, 330 km away).
 
@@ -52,6 +57,8 @@ def _row(res, wall):
            "alpha": ours["alpha440_870"]["value"], "alpha_std": ours["alpha440_870"]["std"],
            "aod440": ours["aod440"]["value"], "aod440_std": ours["aod440"]["std"],
            "g": d.values.get("g"), "v": d.values.get("v"), "at_bound": list(res.args.free.at_bound(res.theta)),
+           "ssa": res.estimates.get("ssa"), "ssa_std": d.std.get("ssa", 0.0),
+           "scat_aod440": d.derived["scattering_aod_440"][0],
            "model": res.model.get("multiple_scattering") if isinstance(res.model, dict) else None}
     if ref["available"]:
         ssa440 = ref["ssa"].get(441)
@@ -119,6 +126,47 @@ def aeronet_all() -> list:
     return rows
 
 
+SSA_FILES = ("2017_05/170501_170531_Technion_Haifa_IL.alm", "2017_09/170901_170930_Technion_Haifa_IL.alm")
+SSA_VARIANTS = (("ssa 1 (default)", None), ("ssa 0.9", 0.9), ("ssa free", "free"),
+                ("ssa = AERONET ssa440 (input)", "aeronet"))
+
+
+def ssa_variants() -> list:
+    from fitting._io_aeronet import load_aeronet_sequences
+
+    rows = []
+    seqs = [(f, q) for f in SSA_FILES for q in load_aeronet_sequences(AERONET / f) if q.inversion is not None]
+    for name, ssa in SSA_VARIANTS:
+        for f, q in seqs:
+            r = _fit(q, ssa=ssa)
+            r.update(file=f, variant=name)
+            rows.append(r)
+            print(f"  {name} {r['start'][:19]}: ssa {_f(r['ssa'])} alpha {r['alpha']:.3f} vs {r['aeronet_alpha']:.3f}, "
+                  f"aod440 {r['aod440']:.3f} vs {r['aeronet_tau440']:.3f} ({r['status'][:9]}, {r['wall_s']} s)",
+                  flush=True)
+    return rows
+
+
+def ssa_summary(rows: list) -> list:
+    out = []
+    for name, _ in SSA_VARIANTS:
+        for grp, prefix in (("2017-05-19", "2017-05"), ("2017-09", "2017-09")):
+            sel = [r for r in rows if r["variant"] == name and r["start"].startswith(prefix)]
+            if not sel:
+                continue
+            out.append({"variant": name, "group": grp, "n": len(sel),
+                        "n_converged": sum(r["status"] == "converged" for r in sel),
+                        "ok_alpha": sum(r["ok_alpha"] for r in sel), "ok_aod440": sum(r["ok_aod440"] for r in sel),
+                        "median_d_alpha": float(np.median([r["d_alpha"] for r in sel])),
+                        "median_abs_d_alpha": float(np.median([abs(r["d_alpha"]) for r in sel])),
+                        "median_d_aod440": float(np.median([r["d_aod440"] for r in sel])),
+                        "median_abs_d_aod440": float(np.median([abs(r["d_aod440"]) for r in sel])),
+                        "median_ssa": float(np.median([r["ssa"] for r in sel])),
+                        "median_aeronet_ssa440": float(np.median([r["aeronet_ssa440"] for r in sel
+                                                                  if r["aeronet_ssa440"] is not None]))})
+    return out
+
+
 def kider() -> list:
     import atmos_jax
     from fitting import fit_spectra
@@ -175,6 +223,26 @@ def markdown(res: dict) -> str:
             L.append(f"| {name} | {sel['n']} | {sel['ok_alpha']} | {sel['ok_aod440']} | {sel['ok_scat_aod440']} | "
                      f"{_f(sel['median_d_alpha'], '+.2f')} | {_f(sel['median_d_aod440'], '+.3f')} |")
         L.append("")
+    if res.get("ssa"):
+        L += ["## Aerosol single-scattering albedo: Haifa 2017-05 and 2017-09 (fit_aeronet defaults otherwise)", "",
+              "AOD440 is the extinction AOD (scattering / ssa). `ssa = AERONET ssa440` fixes ssa to AERONET's own "
+              "retrieval: it uses AERONET's product as an input (comparison mode, not an independent retrieval).", "",
+              "| variant | group | n | converged | median ssa (AERONET) | alpha within 0.3 | AOD440 within 0.05 | "
+              "median Δalpha | median abs Δalpha | median ΔAOD440 | median abs ΔAOD440 |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for g in res["ssa_summary"]:
+            L.append(f"| {g['variant']} | {g['group']} | {g['n']} | {g['n_converged']} | {_f(g['median_ssa'])} "
+                     f"({_f(g['median_aeronet_ssa440'])}) | {g['ok_alpha']} | {g['ok_aod440']} | "
+                     f"{_f(g['median_d_alpha'], '+.2f')} | {_f(g['median_abs_d_alpha'], '.2f')} | "
+                     f"{_f(g['median_d_aod440'], '+.3f')} | {_f(g['median_abs_d_aod440'], '.3f')} |")
+        L += ["", "| variant | start (UTC) | status | ssa | alpha | AERONET alpha | AOD440 | AERONET tau440 | "
+              "scat. AOD440 | AERONET ssa·tau |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in res["ssa"]:
+            ssa_txt = _f(r["ssa"]) + (f" ± {_f(r['ssa_std'])}" if r.get("ssa_std") else "")
+            L.append(f"| {r['variant']} | {r['start'][:19]} | {r['status'][:9]} | {ssa_txt} | {_f(r['alpha'])} ± "
+                     f"{_f(r['alpha_std'])} | {_f(r['aeronet_alpha'])} | {_f(r['aod440'])} ± {_f(r['aod440_std'])} | "
+                     f"{_f(r['aeronet_tau440'])} | {_f(r['scat_aod440'])} | {_f(r['aeronet_scat_tau440'])} |")
+        L.append("")
     if res.get("kider"):
         L += ["## Kider 2013-05-27 11:45 (Egbert AERONET, 330 km: alpha ~0.9-1.1, tau440 ~0.12)", "",
               "| variant | status | alpha | AOD440 | g | v | red. chi2 |", "|---|---|---|---|---|---|---|"]
@@ -205,7 +273,7 @@ def summarise(rows: list) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the ablation sequence and Kider")
-    ap.add_argument("--skip", default="", help="comma-separated parts to skip: ablation,aeronet,kider")
+    ap.add_argument("--skip", default="", help="comma-separated parts to skip: ablation,aeronet,ssa,kider")
     a = ap.parse_args(argv)
     skip = {s.strip() for s in a.skip.split(",") if s.strip()}
     if not AERONET.is_dir():
@@ -221,11 +289,22 @@ def main(argv=None) -> int:
         print("AERONET sequences ...", flush=True)
         res["aeronet"] = aeronet_all()
         res["summary"] = summarise(res["aeronet"])
+    if not a.quick and "ssa" not in skip:
+        print("ssa variants ...", flush=True)
+        res["ssa"] = ssa_variants()
+        res["ssa_summary"] = ssa_summary(res["ssa"])
     if "kider" not in skip:
         print("Kider ...", flush=True)
         res["kider"] = kider()
     res["wall_s"] = time.perf_counter() - t0
     OUT.mkdir(parents=True, exist_ok=True)
+    old_path = OUT / "real_data.json"
+    if skip and old_path.exists():  # parts not run keep their previous results
+        old = json.loads(old_path.read_text())
+        kept = [k for k in ("ablation", "aeronet", "summary", "ssa", "ssa_summary", "kider") if k not in res and k in old]
+        res.update({k: old[k] for k in kept})
+        if kept:
+            res["command"] += f" (kept from {old.get('command', 'the previous run')}, {old.get('date')}: {', '.join(kept)})"
     (OUT / "real_data.json").write_text(json.dumps(res, indent=1, default=float))
     (OUT / "real_data.md").write_text(markdown(res))
     print(markdown(res))

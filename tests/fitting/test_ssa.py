@@ -30,13 +30,17 @@ def _truth():
 
 @functools.lru_cache(maxsize=None)
 def _spectra():
-    """A synthetic almucantar + principal plane at sun zenith 60 deg, absolute units, 2 % noise."""
+    """A synthetic almucantar (25) + principal plane (10) at sun zenith 60 deg, absolute units, 2 % noise.
+
+    35 directions x 4 channels: the shapes of test_api's round trip, so the fixed-ssa fit reuses its compile.
+    """
     truth = _truth()
     sc = load_scene(overrides={"sun": {"zenith_deg": SUN_ZENITH, "azimuth_deg": 180.0},
                                "radiance_units": "W m-2 sr-1 nm-1"})
-    az_alm = np.arange(0.0, 360.0, 12.0)
-    zen = np.concatenate([np.full(az_alm.size, SUN_ZENITH), np.arange(0.0, 80.0, 5.0)])
-    az = np.concatenate([az_alm, np.where(np.arange(0.0, 80.0, 5.0) < SUN_ZENITH, 180.0, 180.0)])
+    az_alm = np.linspace(0.0, 360.0, 25, endpoint=False)
+    pp = np.arange(0.0, 80.0, 8.0)
+    zen = np.concatenate([np.full(az_alm.size, SUN_ZENITH), pp])
+    az = np.concatenate([az_alm, np.full(pp.size, 180.0)])
     model = choose_model("fast").replace(spectral="spectrum", wavelengths_nm=WL)
     dirs = aj.direction_from_angles(np.radians(zen), np.radians(az))
     rad = np.asarray(aj.sky_radiance(dirs, aj.sun_direction(SUN_ZENITH, 180.0), aj.Params(**truth), model))
