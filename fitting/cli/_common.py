@@ -206,3 +206,15 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, image_outputs=None,
 def print_summary(result, truth=None) -> None:
     """The estimates on stdout."""
     print(result.summary(truth))
+
+
+def start_fit(a):
+    """The shared prologue of the fitting subcommands: validate ``--ssa`` and the output folder, then float64.
+
+    Returns the output folder (``pathlib.Path``); raises the one-line errors of
+    :func:`check_ssa` / :func:`check_out_dir` before anything is written.
+    """
+    check_ssa(a)
+    out = check_out_dir(a.out, a.force)
+    enable_float64()
+    return out

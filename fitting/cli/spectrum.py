@@ -13,7 +13,7 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, check_out_dir, check_ssa, command_line, make_parser, progress, run_guarded, write_outputs
+from ._common import add_fit_options, command_line, make_parser, progress, run_guarded, start_fit, write_outputs
 
 
 def build_parser():
@@ -37,11 +37,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
-    check_ssa(a)
-    out = check_out_dir(a.out, a.force)
-    from ._common import enable_float64
-
-    enable_float64()
+    out = start_fit(a)
     from .._api import fit_spectra
     from .._observation import NoiseModel
 
