@@ -167,6 +167,9 @@ def atmos_jax_model():
 
 
 AUTO_TOLERANCE = 0.01
+_AUTO_SPECTRA_NOTE = ("model auto: spectra use the default single-scattering configuration (spherical, 8 nodes, "
+                      "Chapman sun path; max relative error 0.43 % at sun zenith 50 deg and 1.27 % at 85 deg over "
+                      "the dome in benchmarks/results/summary.md); per-scene selection (Model.auto) runs for images")
 
 
 def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE):
@@ -385,6 +388,8 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
                                     noise=noise, exposure=exposure, robust=robust, robust_scale=robust_scale,
                                     sun_cone_deg=sun_cone_deg)
     base = _with_ms(model, {"kind": "spectra"}, multiple_scattering if exposure == "fixed" else None)
+    if model in (None, "auto"):
+        notes.append(_AUTO_SPECTRA_NOTE)
     mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
     notes.append(f"multiple scattering {mdl_ms(mdl)}")
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
@@ -457,7 +462,8 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
             if not sel.any():
                 raise InputError(f"the sequence at {q.start_time.isoformat()} has none of the channels "
                                  f"{sorted(keep_nm)} nm", "give other channels_nm (or None for all)")
-        notes = [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; each scan "
+        notes = [_AUTO_SPECTRA_NOTE] if model in (None, "auto") else []
+        notes += [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; each scan "
                  "uses its own sun zenith"]
         scale, _ = _unit_scale("W m-2 sr-1 nm-1", _day_of_year(q.start_time), bandwidth_nm, notes)
         vd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["view_zenith_deg"]),
