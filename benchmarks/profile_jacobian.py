@@ -1,0 +1,120 @@
+"""Where the fitting time goes: primal vs JVP vs Jacobian of the forward model, and an LM solve.
+
+    python -m benchmarks.profile_jacobian [--n 128]
+
+On the fit-sized problem of ``bench_fitting`` (a 128x128 hemisphere, pixels
+within 5 deg of the sun dropped, free c, v, g, float64) it times, after
+compilation (median of 5): the forward model in one block and in 2048-pixel
+chunks, one JVP, ``jax.jacfwd`` (3 columns) in one block and chunked,
+``jax.jacfwd`` with the view-node clustering extinction detached from the
+parameters (an experiment: it shows how much of the Jacobian's cost is the
+tangent of the node placement), and an optimistix Levenberg-Marquardt solve
+(steps and seconds per step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _median_time(fn, n: int = 5) -> float:
+    jax.block_until_ready(fn())
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+@contextlib.contextmanager
+def _detached_node_clustering():
+    """Temporarily detach the clustering extinction of the view nodes from the parameters."""
+    import atmos_jax._integrate as integ
+
+    original = integ.view_nodes_node_major
+
+    def detached(mu_view, cos_theta, mu_sun, height, n, spherical, ext_r=0.0, ext_m=0.0, height_m=1200.0):
+        return original(mu_view, cos_theta, mu_sun, height, n, spherical, jax.lax.stop_gradient(ext_r),
+                        jax.lax.stop_gradient(ext_m), height_m)
+
+    integ.view_nodes_node_major = detached
+    jax.clear_caches()  # jitted callees (render_directions) must be traced again with the patch
+    try:
+        yield
+    finally:
+        integ.view_nodes_node_major = original
+        jax.clear_caches()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=128, help="hemisphere grid size (default 128)")
+    a = ap.parse_args(argv)
+    jax.config.update("jax_enable_x64", True)
+    import optimistix as optx
+
+    import atmos_jax as aj
+    from atmos_jax._render import render_directions
+
+    from . import hemisphere_dirs
+    from .bench_fitting import MODEL, _params, residual
+
+    sun = jnp.asarray(aj.sun_direction(50.0, 135.0))
+    views = hemisphere_dirs(a.n)
+    views = jnp.asarray(views[views @ np.asarray(sun) < np.cos(np.deg2rad(5.0))])
+    theta = jnp.asarray([1.2, 3.9, 0.7])
+    base = aj.Params()
+
+    def block(t):
+        return aj.sky_radiance(views, sun, _params(t, base), MODEL).reshape(-1)
+
+    def chunked(t):
+        return render_directions(views, sun, _params(t, base), MODEL, chunk_pixels=2048).reshape(-1)
+
+    tangent = jnp.asarray([1.0, 0.0, 0.0])
+    rows = {
+        "forward, one block": _median_time(lambda f=jax.jit(block): f(theta)),
+        "forward, 2048-pixel chunks": _median_time(lambda f=jax.jit(chunked): f(theta)),
+        "one JVP, chunks": _median_time(lambda f=jax.jit(lambda t: jax.jvp(chunked, (t,), (tangent,))[1]): f(theta)),
+        "jacfwd (3), one block": _median_time(lambda f=jax.jit(jax.jacfwd(block)): f(theta)),
+        "jacfwd (3), chunks": _median_time(lambda f=jax.jit(jax.jacfwd(chunked)): f(theta)),
+    }
+    with _detached_node_clustering():
+        rows["jacfwd (3), chunks, node clustering detached"] = _median_time(
+            lambda f=jax.jit(jax.jacfwd(chunked)): f(theta))
+    print(f"{int(views.shape[0])} pixels x 3 channels, float64, {MODEL.geometry} {MODEL.nodes} nodes")
+    fwd = rows["forward, 2048-pixel chunks"]
+    for name, t in rows.items():
+        print(f"  {name:48s} {t * 1e3:8.1f} ms  ({t / fwd:5.1f}x the chunked forward)")
+
+    truth = aj.Params.from_turbidity(3.0, g=0.76)
+    clean = np.asarray(aj.sky_radiance(views, sun, truth, MODEL))
+    data = clean * (1.0 + 0.01 * np.random.default_rng(1).standard_normal(clean.shape))
+    args = (views, sun, jnp.asarray(data), jnp.asarray(0.01 * clean), base)
+    theta0 = jnp.asarray([float(aj.concentration_from_turbidity(2.7)) * 1e16, 3.9, 0.7])
+    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+
+    @jax.jit
+    def fit(t0, args):
+        sol = optx.least_squares(residual, solver, t0, args=args, max_steps=200, throw=False)
+        return sol.value, sol.stats["num_steps"]
+
+    jax.block_until_ready(fit(theta0, args))
+    t0 = time.perf_counter()
+    value, steps = jax.block_until_ready(fit(theta0, args))
+    dt = time.perf_counter() - t0
+    jac = rows["jacfwd (3), chunks"]
+    print(f"  optimistix LM: {int(steps)} steps in {dt:.2f} s = {dt / int(steps) * 1e3:.0f} ms per step "
+          f"({dt / int(steps) / jac:.1f} chunked Jacobians per step)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
