@@ -207,24 +207,28 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def _write_columns(path, names: list, arrays: list, sigma=None) -> pathlib.Path:
+    """Write equal-length columns (plus an optional ``sigma`` column) as CSV with exact floats."""
+    p = pathlib.Path(path)
+    if sigma is not None:
+        names, arrays = names + ["sigma"], arrays + [sigma]
+    try:
+        with open(p, "w", newline="", encoding="utf-8") as f:
+            f.write(",".join(names) + "\n")
+            for row in zip(*(np.asarray(a) for a in arrays)):
+                f.write(",".join(_fmt(v) for v in row) + "\n")
+    except OSError as e:
+        raise InputError(f"cannot write {p}: {e.strerror or e}", "check the folder exists and is writable") from None
+    return p
+
+
 def write_sky_spectra_csv(path, spectra: SkySpectra) -> pathlib.Path:
     """Write ``spectra`` in the long CSV format (exact float round trip).
 
     >>> write_sky_spectra_csv("out.csv", SkySpectra([440.0], [30.0], [0.0], [0.0731]))  # doctest: +SKIP
     """
-    p = pathlib.Path(path)
-    cols = list(SKY_COLUMNS) + (["sigma"] if spectra.sigma is not None else [])
     arrays = [spectra.wavelength_nm, spectra.view_zenith_deg, spectra.view_azimuth_deg, spectra.radiance]
-    if spectra.sigma is not None:
-        arrays.append(spectra.sigma)
-    try:
-        with open(p, "w", newline="", encoding="utf-8") as f:
-            f.write(",".join(cols) + "\n")
-            for row in zip(*arrays):
-                f.write(",".join(_fmt(v) for v in row) + "\n")
-    except OSError as e:
-        raise InputError(f"cannot write {p}: {e.strerror or e}", "check the folder exists and is writable") from None
-    return p
+    return _write_columns(path, list(SKY_COLUMNS), arrays, spectra.sigma)
 
 
 def read_direct_beam_csv(path) -> DirectBeam:
@@ -236,19 +240,7 @@ def read_direct_beam_csv(path) -> DirectBeam:
 
 def write_direct_beam_csv(path, beam: DirectBeam) -> pathlib.Path:
     """Write a :class:`DirectBeam` as CSV."""
-    p = pathlib.Path(path)
-    cols = list(BEAM_COLUMNS) + (["sigma"] if beam.sigma is not None else [])
-    arrays = [np.asarray(beam.wavelength_nm), np.asarray(beam.direct_normal)]
-    if beam.sigma is not None:
-        arrays.append(np.asarray(beam.sigma))
-    try:
-        with open(p, "w", newline="", encoding="utf-8") as f:
-            f.write(",".join(cols) + "\n")
-            for row in zip(*arrays):
-                f.write(",".join(_fmt(v) for v in row) + "\n")
-    except OSError as e:
-        raise InputError(f"cannot write {p}: {e.strerror or e}", "check the folder exists and is writable") from None
-    return p
+    return _write_columns(path, list(BEAM_COLUMNS), [beam.wavelength_nm, beam.direct_normal], beam.sigma)
 
 
 def read_toa_spectrum_csv(path, wavelength_nm=None) -> tuple[np.ndarray, np.ndarray]:
