@@ -21,10 +21,7 @@ from ._optical import (
     chapman_from_p,
     chapman_function,
     gauss_legendre_unit,
-    optical_length_exponential_plane_parallel,
-    optical_length_to_top_plane_parallel,
     optical_length_to_top_quadrature,
-    optical_length_to_top_spherical,
 )
 
 __all__ = [
@@ -232,32 +229,20 @@ def view_nodes_node_major(
     return ViewNodes(s, ws, h, mu_s, mu_v)
 
 
-def _view_optical_length(nodes: ViewNodes, mu_view, H, spherical: bool, sun_path: str, n_sun: int):
-    """Optical length (eq. 6) from the observer to each node, node by node (m)."""
+def _reference_optical_length(nodes: ViewNodes, mu_view, H, n_sun: int):
+    """Reference optical lengths (eq. 6), spherical shell, nested Gauss-Legendre (m).
+
+    From the observer to each node (integrated node by node) plus from each node
+    toward the sun to space; ``nodes`` are ``(P, n)`` (:func:`view_nodes`).
+    """
     R = EARTH_RADIUS_M
-    if not spherical:
-        return optical_length_exponential_plane_parallel(nodes.s, jnp.maximum(mu_view, _PP_MU_MIN)[:, None], H)
     mu = jnp.maximum(mu_view, 0.0)[:, None]
-    if sun_path == "quadrature":
-        # nested Gauss-Legendre from the observer to each node (reference quality)
-        xq, wq = gauss_legendre_unit(n_sun)
-        sq = nodes.s[..., None] * jnp.asarray(xq, nodes.s.dtype)
-        hq = altitude_from_radius(R, mu[..., None], sq, R)
-        return jnp.sum(jnp.exp(-hq / H) * jnp.asarray(wq, nodes.s.dtype), axis=-1) * nodes.s
-    # upward rays: l(0 -> s) = l(0 -> top) - l(s -> top), both analytic (Chapman)
-    top0 = optical_length_to_top_spherical(R, mu, H, R)
-    tops = optical_length_to_top_spherical(R + nodes.h, nodes.mu_view, H, R)
-    return jnp.maximum(top0 - tops, 0.0)
-
-
-def _sun_optical_length(nodes: ViewNodes, H, spherical: bool, sun_path: str, n_sun: int):
-    """Optical length (eq. 6) from each node toward the sun, to space (m)."""
-    R = EARTH_RADIUS_M
-    if not spherical:
-        return optical_length_to_top_plane_parallel(nodes.h, nodes.mu_sun, H)
-    if sun_path == "quadrature":
-        return optical_length_to_top_quadrature(R + nodes.h, nodes.mu_sun, H, R, R + ATMOSPHERE_HEIGHT_M, n_sun)
-    return optical_length_to_top_spherical(R + nodes.h, nodes.mu_sun, H, R)
+    xq, wq = gauss_legendre_unit(n_sun)
+    sq = nodes.s[..., None] * jnp.asarray(xq, nodes.s.dtype)
+    hq = altitude_from_radius(R, mu[..., None], sq, R)
+    view = jnp.sum(jnp.exp(-hq / H) * jnp.asarray(wq, nodes.s.dtype), axis=-1) * nodes.s
+    sun = optical_length_to_top_quadrature(R + nodes.h, nodes.mu_sun, H, R, R + ATMOSPHERE_HEIGHT_M, n_sun)
+    return view + sun
 
 
 def _sum_leading(x):
@@ -334,12 +319,8 @@ def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path
     rho_r = jnp.exp(-nodes.h / H_r)
     rho_m = jnp.exp(-nodes.h / H_m)
     if sun_path == "quadrature":
-        l_r = _view_optical_length(nodes, mu_view, H_r, True, sun_path, n_sun) + _sun_optical_length(
-            nodes, H_r, True, sun_path, n_sun
-        )
-        l_m = _view_optical_length(nodes, mu_view, H_m, True, sun_path, n_sun) + _sun_optical_length(
-            nodes, H_m, True, sun_path, n_sun
-        )
+        l_r = _reference_optical_length(nodes, mu_view, H_r, n_sun)
+        l_m = _reference_optical_length(nodes, mu_view, H_m, n_sun)
         return rho_r.T, rho_m.T, l_r.T, l_m.T
     # Chapman: l(0 -> s) = l(0 -> top) - l(s -> top) along the (upward) view ray, plus the sun path
     R = EARTH_RADIUS_M

@@ -246,8 +246,6 @@ def sky_spectral_radiance(
             raise ValueError(f"sun_dir must be (3,) or shaped like view_dirs {view_dirs.shape}, got {sun_dir.shape}")
         suns = sun_dir.reshape(-1, 3)
         if model.multiple_scattering != "none":
-            import jax
-
             one = lambda d, s: sky_spectral_radiance(d, s, params, model)  # noqa: E731
             return jax.vmap(one)(v, suns).reshape(batch + (len(model.band_wavelengths_nm),))
         cos_t = jnp.clip(jnp.sum(v * suns, axis=-1), -1.0, 1.0)
@@ -371,8 +369,6 @@ def sky_radiance_scans(
     single = model.replace(multiple_scattering="none")
     spec = sky_spectral_radiance(view_dirs, suns[sun_index], params, single)
     if model.multiple_scattering != "none":
-        import jax
-
         from ._multiple import multiple_scattering_radiance
 
         p = params.astype(dtype)
@@ -433,5 +429,3 @@ def transmittance(
     w = jnp.asarray(weights, dtype)
     return (w @ t) / jnp.sum(w, axis=1)
 
-
-_ = jax
