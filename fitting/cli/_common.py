@@ -203,11 +203,6 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, image_outputs=None,
     return written
 
 
-def print_summary(result, truth=None) -> None:
-    """The estimates on stdout."""
-    print(result.summary(truth))
-
-
 def start_fit(a):
     """The shared prologue of the fitting subcommands: validate ``--ssa`` and the output folder, then float64.
 
