@@ -11,6 +11,7 @@ eq. (6). Radiance is per unit extraterrestrial irradiance ``E`` (1/sr).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
@@ -353,6 +354,7 @@ def inscattering_quadrature(
     sun_path: str,
     n_sun: int,
     extra_sun_tau: Float[Array, "P n B"] | None = None,
+    differentiate_nodes: bool = True,
 ) -> Float[Array, "P B"]:
     """Single in-scattering (eqs. 13-14 with exponential density) by quadrature, in 1/sr.
 
@@ -362,14 +364,25 @@ def inscattering_quadrature(
     reference) or ignored for plane-parallel (exact analytic). Directions below
     the horizon (``mu_view < 0``) return 0.
 
+    With ``differentiate_nodes=False`` the node placement (which depends on the
+    extinction through the transmittance-weighted map) is held fixed under
+    differentiation: values are unchanged, and derivatives are those of the
+    quadrature rule with frozen nodes, i.e. the same quadrature applied to the
+    integrand's derivative. They differ from the exact derivative of the
+    computed value by the order of the quadrature error, and cost about 6x less
+    (the tangent no longer flows through every node's geometry); the fitting
+    package uses this for its Jacobians.
+
     The node loop is written with the pixel axis innermost
     (``(B, n, P)`` -> sum over ``n``) so XLA vectorises over pixels, not over
     the 3 bands.
     """
     make_nodes = view_nodes if (spherical and sun_path == "quadrature") else view_nodes_node_major
-    nodes = make_nodes(
-        mu_view, cos_theta, mu_sun, height_r, n_nodes, spherical, jnp.min(ext_r), jnp.min(ext_m), height_m
-    )
+    placement = (height_r, jnp.min(ext_r), jnp.min(ext_m), height_m)
+    if not differentiate_nodes:
+        placement = jax.lax.stop_gradient(placement)
+    h_c, k_r, k_m, h_m = placement
+    nodes = make_nodes(mu_view, cos_theta, mu_sun, h_c, n_nodes, spherical, k_r, k_m, h_m)
     rho_r, rho_m, l_r, l_m = _path_lengths(nodes, mu_view, height_r, height_m, spherical, sun_path, n_sun)
     w = nodes.w if make_nodes is view_nodes_node_major else nodes.w.T
     wr = rho_r * w

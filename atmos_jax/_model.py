@@ -70,6 +70,12 @@ class Model:
         multiple_scattering: ``"none"`` or a multiple-scattering approximation
             (see ``atmos_jax._multiple``).
         ozone: absorb in the Chappuis band with ``Params.ozone_du``.
+        differentiate_nodes: ``True`` (default): derivatives are exact for the
+            computed value, including the motion of the view nodes with the
+            extinction. ``False``: the node placement is held fixed under
+            differentiation (same values; derivatives are the quadrature of the
+            integrand's derivative, within the quadrature error of the exact
+            ones, about 6x cheaper). The fitting package uses ``False``.
 
     Example:
         >>> m = Model(geometry="plane-parallel", nodes=8)
@@ -93,6 +99,7 @@ class Model:
     solar: Literal["flat", "astm-g173"] = "flat"
     multiple_scattering: str = "none"
     ozone: bool = False
+    differentiate_nodes: bool = True
 
     def __post_init__(self):
         for name, allowed in _CHOICES.items():
@@ -288,6 +295,7 @@ def sky_spectral_radiance(
             spherical=model.geometry == "spherical",
             sun_path=model.sun_path,
             n_sun=model.sun_nodes,
+            differentiate_nodes=model.differentiate_nodes,
         )
     tau_o3 = _ozone_tau(params, model, dtype)
     if tau_o3 is not None:

@@ -1,10 +1,15 @@
 """Fit a synthetic 128x128 sky photo: optimistix Levenberg-Marquardt (JAX, exact Jacobians) vs
 ``scipy.optimize.least_squares`` with finite-difference Jacobians on the NumPy port of the same model.
 
-Same directions, same synthetic data (1 % Gaussian noise, fixed seed), same start, same free
-parameters (c, v, g), start at turbidity 2.7, v = 3.9, g = 0.7 (truth 3, 4, 0.76; the v-c coupling
-makes both solvers diverge from much farther away), pixels within 5 deg of the sun masked, float64 both; time to solution (JAX with and without its one-off compile)
-and relative parameter error.
+Same directions, same synthetic data (1 % Gaussian noise, fixed seed), same free parameters in
+the fitting package's coordinates (log AOD(550), v, g; c = AOD(550) / AOD per unit c(v, K)), same
+start (the package's default start: AOD(550) 0.15, v 3.5, g 0.7; truth: turbidity 3, v 4, g 0.76),
+pixels within 5 deg of the sun masked, float64 both; time to solution (JAX with and without its
+one-off compile) and relative error of AOD(550), v and g.
+
+The JAX fit differentiates the quadrature with its view nodes frozen
+(``Model(differentiate_nodes=False)``, as ``fitting`` does): same residuals, a Jacobian
+about 6x cheaper; both solvers then converge to the same point to < 1e-5 of the parameters.
 """
 
 from __future__ import annotations
@@ -22,20 +27,29 @@ from atmos_jax._render import render_directions
 
 from . import hemisphere_dirs, numpy_reference
 
-FREE = ("c", "v", "g")
-MODEL = aj.Model(nodes=8)  # spherical, Chapman sun path, RGB
+FREE = ("aod550", "v", "g")
+MODEL = aj.Model(nodes=8)  # spherical, Chapman sun path, RGB (the data)
+FIT_MODEL = MODEL.replace(differentiate_nodes=False)  # the same values; frozen-node Jacobians
 NOISE = 0.01
+START = (0.15, 3.5, 0.7)  # fitting.DEFAULT_START: AOD(550), v, g
+
+
+def _aod_per_unit_c(v, K):
+    from fitting._parameters import aod_per_unit_c
+
+    return aod_per_unit_c(v, K)
 
 
 def _params(theta, base):
-    return base.replace(c=theta[0] * 1e-16, v=theta[1], g=theta[2])
+    """theta = (log AOD(550), v, g) -> Params (c from the AOD at this v and the base K)."""
+    return base.replace(c=jnp.exp(theta[0]) / _aod_per_unit_c(theta[1], base.K), v=theta[1], g=theta[2])
 
 
 def residual(theta, args):
     """Module-level residual: (model - data) / sigma, flattened; the model in 2048-pixel chunks
     (as ``fitting`` does: about 3x faster Jacobians than one 16k-pixel block on this CPU)."""
     views, sun, data, sigma, base = args
-    model = render_directions(views, sun, _params(theta, base), MODEL, chunk_pixels=2048)
+    model = render_directions(views, sun, _params(theta, base), FIT_MODEL, chunk_pixels=2048)
     return ((model - data) / sigma).reshape(-1)
 
 
@@ -46,12 +60,13 @@ def run(quick: bool = False) -> dict:
         views_np = hemisphere_dirs(n)
         views_np = views_np[views_np @ sun_np < np.cos(np.deg2rad(5.0))]  # sun disc / aureole masked, as in photos
         truth = aj.Params.from_turbidity(3.0, g=0.76)
-        theta_true = np.array([float(truth.c) * 1e16, float(truth.v), float(truth.g)])
+        aod_true = float(truth.c * _aod_per_unit_c(truth.v, truth.K))
+        theta_true = np.array([aod_true, float(truth.v), float(truth.g)])  # reported in values, not coordinates
         clean = np.asarray(aj.sky_radiance(jnp.asarray(views_np), jnp.asarray(sun_np), truth, MODEL))
         rng = np.random.default_rng(1)
         data = clean * (1.0 + NOISE * rng.standard_normal(clean.shape))
         sigma = NOISE * clean
-        theta0 = np.array([float(aj.concentration_from_turbidity(2.7)) * 1e16, 3.9, 0.7])
+        theta0 = np.array([np.log(START[0]), START[1], START[2]])
         base = aj.Params()
         args = (jnp.asarray(views_np), jnp.asarray(sun_np), jnp.asarray(data), jnp.asarray(sigma), base)
         solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
@@ -74,23 +89,29 @@ def run(quick: bool = False) -> dict:
         jax_time = float(np.median(runs))
         th_jax = np.asarray(sol[0])
         steps = int(sol[1])
+        K = float(truth.K)
 
-    def fun(th):
-        m = numpy_reference.sky_radiance(views_np, sun_np, th[0] * 1e-16, th[1], float(truth.K), float(truth.p_n),
-                                         th[2], nodes=MODEL.nodes, spherical=True)
-        return ((m - data) / sigma).reshape(-1)
+        def fun(th):
+            c = float(np.exp(th[0]) / _aod_per_unit_c(float(th[1]), K))
+            m = numpy_reference.sky_radiance(views_np, sun_np, c, th[1], K, float(truth.p_n), th[2],
+                                             nodes=MODEL.nodes, spherical=True)
+            return ((m - data) / sigma).reshape(-1)
 
-    t0 = time.perf_counter()
-    res = scipy.optimize.least_squares(fun, theta0, jac="2-point", method="lm", xtol=1e-8, ftol=1e-8)
-    scipy_time = time.perf_counter() - t0
-    err_jax = np.abs(th_jax / theta_true - 1)
-    err_sp = np.abs(res.x / theta_true - 1)
+        t0 = time.perf_counter()
+        res = scipy.optimize.least_squares(fun, theta0, jac="2-point", method="lm", xtol=1e-8, ftol=1e-8)
+        scipy_time = time.perf_counter() - t0
+
+    def values(th):
+        return np.array([np.exp(th[0]), th[1], th[2]])
+
+    err_jax = np.abs(values(th_jax) / theta_true - 1)
+    err_sp = np.abs(values(res.x) / theta_true - 1)
     out = dict(pixels=int(views_np.shape[0]), grid=f"{n}x{n}", channels=3, free=FREE, noise=NOISE, model=MODEL.describe(),
-               truth=theta_true.tolist(), start=theta0.tolist(),
-               jax=dict(time_s=jax_time, time_with_compile_s=jax_first, steps=steps, theta=th_jax.tolist(),
+               truth=theta_true.tolist(), start=list(START), fit_model=FIT_MODEL.describe(),
+               jax=dict(time_s=jax_time, time_with_compile_s=jax_first, steps=steps, theta=values(th_jax).tolist(),
                         rel_error=err_jax.tolist(), cost=float(0.5 * np.sum(np.asarray(residual(
                             jnp.asarray(th_jax), args)) ** 2))),
-               scipy=dict(time_s=scipy_time, nfev=int(res.nfev), theta=res.x.tolist(), rel_error=err_sp.tolist(),
+               scipy=dict(time_s=scipy_time, nfev=int(res.nfev), theta=values(res.x).tolist(), rel_error=err_sp.tolist(),
                           cost=float(res.cost)),
                speedup=scipy_time / jax_time, speedup_with_compile=scipy_time / jax_first)
     print(f"  fitting {n}x{n}: jax {jax_time:.2f} s ({jax_first:.2f} s with compile, {steps} steps), scipy FD "

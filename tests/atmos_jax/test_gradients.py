@@ -46,3 +46,27 @@ def test_multiple_scattering_term():
 
     check_grads(f, (jnp.asarray([1.3, 3.6, 0.7, 0.95, 0.1]),), order=1, modes=["fwd", "rev"], eps=1e-6, atol=1e-9,
                 rtol=2e-4)
+
+
+def test_frozen_view_nodes_keep_values_and_approximate_the_exact_jacobian():
+    """differentiate_nodes=False: identical values; Jacobian within the quadrature error of the exact one."""
+    views = jnp.asarray([[0.0, 0.0, 1.0], [0.3, 0.5, 0.81], [0.0, 0.995, 0.0999], [-0.7, 0.1, 0.7]])
+    views = views / jnp.linalg.norm(views, axis=-1, keepdims=True)
+    sun = aj.sun_direction(60.0, 150.0)
+    exact_model = aj.Model(nodes=8)
+    frozen_model = exact_model.replace(differentiate_nodes=False)
+
+    def radiance(x, model):
+        p = aj.Params.from_turbidity(3.0).replace(c=x[0] * 1e-16, v=x[1], g=x[2])
+        return aj.sky_radiance(views, sun, p, model)
+
+    x = jnp.asarray([float(aj.Params.from_turbidity(3.0).c) * 1e16, 4.0, 0.76])
+    np.testing.assert_array_equal(radiance(x, exact_model), radiance(x, frozen_model))
+    j_exact = jax.jacfwd(radiance)(x, exact_model)
+    j_frozen = jax.jacfwd(radiance)(x, frozen_model)
+    assert not np.allclose(j_exact, j_frozen, rtol=1e-9, atol=0)  # the node motion is really dropped
+    # against the converged derivative (many nodes): both within the 8-node quadrature error
+    j_ref = jax.jacfwd(radiance)(x, aj.Model(nodes=64))
+    scale = np.abs(np.asarray(j_ref)).max(axis=0)
+    assert np.max(np.abs(j_frozen - j_ref) / scale) < 5e-3
+    assert np.max(np.abs(j_frozen - j_exact) / scale) < 5e-3

@@ -73,6 +73,7 @@ def test_c_and_K_free_reports_degeneracy():
     args = make_args(obs, fp, fit_model(), DEFAULT_FIXED)
     theta = fp.theta_from_values({**truth_params(), "K": 0.6777})
     args = make_args(obs, fp, fit_model(), {**DEFAULT_FIXED, "v": truth_params()["v"]})
+    assert args.model.differentiate_nodes is False  # fits use frozen-node Jacobians (cheap, same residuals)
     r = lsq.residuals(theta, args)
     d = diagnose(args, theta, 0.5 * float(jnp.sum(r * r)))
     text = " ".join(d.warnings)
@@ -94,3 +95,4 @@ def test_robust_transform_matches_the_loss():
                       ("cauchy", lambda x: 2.0 * jnp.log1p((x / 2) ** 2))):
         t = lsq.robust_transform(r, kind, 2.0)
         np.testing.assert_allclose(0.5 * t * t, rho(r), rtol=1e-6, atol=1e-12)
+
