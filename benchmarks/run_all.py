@@ -55,9 +55,14 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
                     "pass" if comp <= 5 else "FAIL", ""))
     gr = res.get("gradients")
     if gr:
-        worst = max(r["ratio"] for r in gr["rows"])
-        out.append(("value + Jacobian (5 params) <= 5x forward", f"x{worst:.2f} (64x64x3, float64)",
-                    "pass" if worst <= 5 else "FAIL", "jax.jacfwd"))
+        frozen = [r for r in gr["rows"] if not r.get("differentiate_nodes", True)]
+        exact = [r for r in gr["rows"] if r.get("differentiate_nodes", True) and r["geometry"] == "spherical"]
+        used = max(r["ratio"] for r in (frozen or gr["rows"]))
+        note = "jax.jacfwd, view nodes frozen (as fits use)" if frozen else "jax.jacfwd"
+        if frozen and exact:
+            note += f"; exact node tangents x{exact[0]['ratio']:.2f}"
+        out.append(("value + Jacobian (5 params) <= 5x forward", f"x{used:.2f} (64x64x3, float64, spherical)",
+                    "pass" if used <= 5 else "FAIL", note))
     ft = res.get("fitting")
     if ft:
         eq = max(ft["jax"]["rel_error"]) <= max(ft["scipy"]["rel_error"]) * 1.05 + 1e-6
@@ -176,14 +181,17 @@ def markdown(res: dict, meta: dict) -> str:
     gr = res.get("gradients")
     if gr:
         L += ["", "## Gradients (64x64 pixels x 3 channels, float64, jacfwd w.r.t. c, v, K, p_n, g)", "",
-              "| geometry | forward ms | value + Jacobian ms | ratio |", "|---|---|---|---|"]
-        L += [f"| {r['geometry']} {r['nodes']} nodes | {r['forward_ms']:.1f} | {r['value_and_jacobian_ms']:.1f} | "
-              f"x{r['ratio']:.2f} |" for r in gr["rows"]]
+              "| geometry | node tangents | forward ms | value + Jacobian ms | ratio | max deviation from exact |",
+              "|---|---|---|---|---|---|"]
+        L += [f"| {r['geometry']} {r['nodes']} nodes | {'exact' if r.get('differentiate_nodes', True) else 'frozen'} | "
+              f"{r['forward_ms']:.1f} | {r['value_and_jacobian_ms']:.1f} | x{r['ratio']:.2f} | "
+              f"{r.get('jacobian_deviation_from_exact', 0.0):.1e} |" for r in gr["rows"]]
     ft = res.get("fitting")
     if ft:
-        L += ["", f"## Fitting ({ft['pixels']} pixels x 3, free c, v, g; 1 % noise)", "",
+        L += ["", f"## Fitting ({ft['pixels']} pixels x 3, free AOD(550), v, g; 1 % noise; both from the package's "
+              "default start)", "",
               "| solver | time s | evaluations | max rel param error |", "|---|---|---|---|",
-              f"| optimistix LM, exact Jacobian (jit) | {ft['jax']['time_s']:.2f} "
+              f"| optimistix LM, autodiff Jacobian with frozen view nodes (jit) | {ft['jax']['time_s']:.2f} "
               f"({ft['jax']['time_with_compile_s']:.2f} incl. compile) | {ft['jax']['steps']} steps | "
               f"{max(ft['jax']['rel_error']):.2e} |",
               f"| scipy least_squares LM, 2-point FD, NumPy model | {ft['scipy']['time_s']:.2f} | "
