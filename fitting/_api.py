@@ -167,35 +167,58 @@ def atmos_jax_model():
 
 
 AUTO_TOLERANCE = 0.01
-_AUTO_SPECTRA_NOTE = ("model auto: spectra use the default single-scattering configuration (spherical, 8 nodes, "
-                      "Chapman sun path; max relative error 0.43 % at sun zenith 50 deg and 1.27 % at 85 deg over "
-                      "the dome in benchmarks/results/summary.md); per-scene selection (Model.auto) runs for images")
 
 
-def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE):
+def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths_nm=(400.0, 550.0, 700.0)):
     """``Model.auto`` for a scene: (model, JSON-able facts about the choice for ``result.json``).
 
     The cheapest geometry / node count whose maximum relative error on a sample
-    of the scene's own directions (128) at 400, 550 and 700 nm, against the
-    converged reference of the same physics, stays under ``0.8 * tolerance``
-    (see ``atmos_jax._auto``).
+    of the scene's own directions (128) at ``wavelengths_nm`` (three bands
+    spanning the scene's spectrum), against the converged reference of the same
+    single-scattering physics, stays under ``0.8 * tolerance`` (see
+    ``atmos_jax._auto``). Multiple scattering, where ``base`` has it, is kept
+    in the returned model but not part of the judgement (its own error is
+    measured in ``benchmarks/validation.md``).
     """
     import atmos_jax
 
     # judged on three bands spanning the spectrum (the node/geometry error is smooth in wavelength):
-    # the candidates' compiles and the reference then cost far less than with every colour band
-    proxy = base.replace(spectral="spectrum", wavelengths_nm=(400.0, 550.0, 700.0), solar="flat", camera=None)
+    # the candidates' compiles and the reference then cost far less than with every band
+    wl = tuple(float(w) for w in wavelengths_nm)
+    proxy = base.replace(spectral="spectrum", wavelengths_nm=wl, solar="flat", camera=None,
+                         multiple_scattering="none")
     chosen, info = atmos_jax.Model.auto(scene, tolerance, proxy, return_info=True, max_samples=128)
     mdl = base.replace(geometry=chosen.geometry, nodes=chosen.nodes, integration=chosen.integration,
                        sun_path=chosen.sun_path)
-    facts = {"rule": "cheapest (geometry, nodes) with max relative error <= 0.8 x tolerance at 400/550/700 nm on "
-                      "the scene's sampled directions against a spherical, nested-quadrature 256x128-node float64 "
-                      "reference",
+    bands = "/".join(f"{w:g}" for w in wl)
+    facts = {"rule": f"cheapest (geometry, nodes) with max relative error <= 0.8 x tolerance at {bands} nm on "
+                      "the scene's sampled directions (single scattering) against a spherical, nested-quadrature "
+                      "256x128-node float64 reference",
              "tolerance": tolerance, "met": bool(info["ok"]), "error_max": float(info["error_max"]),
              "error_rms": float(info["error_rms"]), "n_samples": int(info["n_samples"]),
-             "geometry": mdl.geometry, "nodes": mdl.nodes,
+             "geometry": mdl.geometry, "nodes": mdl.nodes, "judged_wavelengths_nm": list(wl),
              "candidates": [{"geometry": c["model"].geometry, "nodes": c["model"].nodes,
                              "error_max": float(c["error_max"])} for c in info["candidates"]]}
+    return mdl, facts
+
+
+def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE):
+    """``auto_model`` for measured directions (spectra, AERONET scans): (model, facts); appends a note.
+
+    With several suns the lowest one is judged (errors grow toward the horizon),
+    so one configuration (one compile) serves every row; the bands judged are
+    the shortest, middle and longest measured wavelengths.
+    """
+    sun_dirs = np.asarray(sun_dirs, float).reshape(-1, 3)
+    sun = sun_dirs[int(np.argmin(sun_dirs[:, 2]))]
+    view_dirs = np.unique(np.round(np.asarray(view_dirs, float).reshape(-1, 3), 9), axis=0)
+    wl = np.sort(np.asarray(wavelengths_nm, float))
+    bands = (wl[0], wl[len(wl) // 2], wl[-1]) if len(wl) >= 3 else tuple(wl)
+    mdl, facts = auto_model(base, {"sun_dir": sun, "view_dirs": view_dirs}, tolerance, bands)
+    facts["judged_sun_zenith_deg"] = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
+    notes.append(f"model auto: {mdl.geometry}, {mdl.nodes} nodes; estimated max relative error "
+                 f"{facts['error_max']:.2e} (single scattering) on {facts['n_samples']} of the measured directions "
+                 f"at sun zenith {facts['judged_sun_zenith_deg']:.1f} deg")
     return mdl, facts
 
 
@@ -388,8 +411,9 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
                                     noise=noise, exposure=exposure, robust=robust, robust_scale=robust_scale,
                                     sun_cone_deg=sun_cone_deg)
     base = _with_ms(model, {"kind": "spectra"}, multiple_scattering if exposure == "fixed" else None)
-    if model in (None, "auto"):
-        notes.append(_AUTO_SPECTRA_NOTE)
+    choice = None
+    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+        base, choice = auto_model_directions(base, vd, sd, info.wavelengths_nm, notes)
     mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
     notes.append(f"multiple scattering {mdl_ms(mdl)}")
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
@@ -400,6 +424,8 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     inputs = {str(sp.path): sp.sha256} if sp.path else {}
     facts = {"units": sc.radiance_units or "relative", "bandwidth_nm": bw, "noise": noise.describe(),
              "sun_cone_deg": sun_cone_deg, "scene": sc.to_dict(), "wavelengths_nm": list(info.wavelengths_nm)}
+    if choice is not None:
+        facts["model_choice"] = choice
     return fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
                            multistart=multistart, max_steps=max_steps, notes=notes, observation_facts=facts,
                            inputs=inputs, argv=argv)
@@ -453,6 +479,20 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         raise InputError("the AERONET file holds no complete scan sequence", "give another file")
     base = _with_ms(model, {"kind": "aeronet"}, multiple_scattering)
     keep_nm = None if channels_nm is None else {int(c) for c in channels_nm}
+    choice, choice_notes = None, []
+    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+        # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
+        pts = [q.points() for q in seqs]
+        vd_all = np.concatenate([np.asarray(atmos_jax.direction_from_angles(
+            np.radians(p["view_zenith_deg"]), np.radians(p["view_azimuth_deg"]))) for p in pts])
+        sd_all = np.concatenate([np.asarray(atmos_jax.direction_from_angles(
+            np.radians(p["sun_zenith_deg"]), np.radians(p["sun_azimuth_deg"]))) for p in pts])
+        wl_all = np.concatenate([p["wavelength_nm"] for p in pts])
+        if keep_nm is not None:
+            wl_keep = np.concatenate([p["wavelength_nm"][np.isin(p["nominal_nm"].astype(int), list(keep_nm))]
+                                      for p in pts])
+            wl_all = wl_keep if wl_keep.size else wl_all
+        base, choice = auto_model_directions(base, vd_all, sd_all, np.unique(wl_all), choice_notes)
     out = []
     for q in seqs:
         p = q.points()
@@ -462,7 +502,7 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
             if not sel.any():
                 raise InputError(f"the sequence at {q.start_time.isoformat()} has none of the channels "
                                  f"{sorted(keep_nm)} nm", "give other channels_nm (or None for all)")
-        notes = [_AUTO_SPECTRA_NOTE] if model in (None, "auto") else []
+        notes = list(choice_notes)
         notes += [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; each scan "
                  "uses its own sun zenith"]
         scale, _ = _unit_scale("W m-2 sr-1 nm-1", _day_of_year(q.start_time), bandwidth_nm, notes)
@@ -483,6 +523,8 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                  "sun_cone_deg": sun_cone_deg, "channels_nm": None if keep_nm is None else sorted(keep_nm),
                  "site": vars(q.site), "kind": q.kind,
                  "sequence_start": q.start_time.isoformat(), "wavelengths_nm": list(info.wavelengths_nm)}
+        if choice is not None:
+            facts["model_choice"] = choice
         res = fit_observation(obs, info, free=names, model=mdl, fixed=fixed_q, solver=solver, max_steps=max_steps,
                               notes=notes, observation_facts=facts, inputs=inputs, argv=argv)
         res.reference = _aeronet_reference(q, res)

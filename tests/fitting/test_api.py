@@ -70,3 +70,19 @@ def test_aeronet_haifa_sequence_end_to_end(shared_dir):
     assert d["observation"]["sequence_start"].startswith("2017-09-05T05:46:19")
     assert len(d["observation"]["wavelengths_nm"]) == 5  # default channels 440-1020 nm (1640 dropped)
     assert dt.datetime.fromisoformat(ref["time"]).hour == 5
+
+
+def test_auto_model_for_measured_directions_judges_the_lowest_sun_at_the_measured_band_edges():
+    from fitting._api import auto_model_directions
+
+    views = np.asarray(aj.direction_from_angles(np.radians([0.0, 10.0, 20.0, 20.0]), np.radians([0.0, 90.0, 180.0,
+                                                                                                  180.0])))
+    suns = np.asarray([aj.sun_direction(20.0, 180.0), aj.sun_direction(25.0, 182.0)])
+    notes = []
+    mdl, facts = auto_model_directions(aj.Model(multiple_scattering="sos-fast"), views, suns,
+                                       (440.0, 675.0, 870.0, 1020.0), notes)
+    assert facts["judged_sun_zenith_deg"] == pytest.approx(25.0, abs=1e-6)
+    assert facts["judged_wavelengths_nm"] == [440.0, 870.0, 1020.0]
+    assert facts["met"] and facts["error_max"] <= 0.8 * facts["tolerance"]
+    assert mdl.geometry == "plane-parallel" and mdl.multiple_scattering == "sos-fast"  # high sun, upward views
+    assert notes and notes[0].startswith("model auto: plane-parallel")

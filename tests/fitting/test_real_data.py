@@ -6,16 +6,14 @@ The defaults (multiple scattering sos-fast, scattering angles < 10 deg masked, C
 ssa440 x tau440.
 """
 
-import os
-import pathlib
-
 import jax
 import pytest
 
+from ..conftest import SHARED
+
 jax.config.update("jax_enable_x64", True)
 
-ALM = (pathlib.Path(os.environ.get("ATMOS_JAX_SHARED", "/work/shared/data")) / "external"
-       / "aeronet-technion-haifa/data/aeronet/2017_09/170901_170930_Technion_Haifa_IL.alm")
+ALM = SHARED / "data" / "external" / "aeronet-technion-haifa/data/aeronet/2017_09/170901_170930_Technion_Haifa_IL.alm"
 pytestmark = pytest.mark.skipif(not ALM.is_file(), reason="shared AERONET data not available")
 
 
