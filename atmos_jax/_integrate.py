@@ -206,11 +206,28 @@ def view_nodes_node_major(
         L = H / mu
         L_m = aerosol_height / mu
     a = -jnp.expm1(-S / L)  # density mass fraction of the ray below its end
-    # Second map: uniform in the transmittance-weighted mass, for a ray of
-    # optical depth k = kappa L a (exact for T = exp(-k q), q the mass fraction).
-    # k is floored at 1e-6 (where the map is the identity to 1e-6) instead of
-    # switching branches: selects on broadcast operands do not vectorise on CPU.
-    k = jnp.maximum(cluster_extinction * L * a + aerosol_extinction * L_m, 1e-6)
+    # Second map: uniform in the transmittance-weighted mass. Along the ray the
+    # view transmittance falls as exp(-k_view q) (q the mass fraction) while the
+    # sun's rises as the node climbs out of the air: plane-parallel, the column
+    # above a node is (1 - q) of the observer's, so T_sun = exp(-k_sun (1 - q))
+    # and the product is exp(-k_sun) exp(-(k_view - k_sun) q): the map is exact
+    # for T = exp(-k q) with k = k_view - k_sun (k_* for the least extinguished
+    # band; with a low sun the far part of a ray is brighter than k_view alone says).
+    k_view = cluster_extinction * L * a + aerosol_extinction * L_m
+    if spherical:
+        mu0 = jnp.maximum(jnp.asarray(mu_sun, dtype), 0.0)
+        sun_r = H * chapman_function(R / H, mu0)
+        sun_m = aerosol_height * chapman_function(R / aerosol_height, mu0)
+    else:
+        mu0 = jnp.maximum(jnp.asarray(mu_sun, dtype), _PP_MU_MIN)
+        sun_r, sun_m = H / mu0, aerosol_height / mu0
+    k_sun = cluster_extinction * sun_r + aerosol_extinction * sun_m
+    # k is kept >= 1e-6 (where the map is the identity to 1e-6; selects on broadcast
+    # operands do not vectorise on CPU, so no branch): a k_sun above k_view does not push
+    # nodes up the ray. Measured (benchmarks.bench_forward errors, turbidity 2-6, sun
+    # zenith 50/85 deg): 8 nodes 0.17-0.44 % max error (0.19-2.1 % with k = k_view); a
+    # negative k helps only marginally and costs the aerosol layer at 4-6 nodes.
+    k = jnp.maximum(k_view - k_sun, 1e-6)
     b = -jnp.expm1(-k)
     xb = x * b
     y = -jnp.log1p(-xb) / k
