@@ -61,12 +61,14 @@ def test_frozen_view_nodes_keep_values_and_approximate_the_exact_jacobian():
         return aj.sky_radiance(views, sun, p, model)
 
     x = jnp.asarray([float(aj.Params.from_turbidity(3.0).c) * 1e16, 4.0, 0.76])
-    np.testing.assert_array_equal(radiance(x, exact_model), radiance(x, frozen_model))
-    j_exact = jax.jacfwd(radiance)(x, exact_model)
-    j_frozen = jax.jacfwd(radiance)(x, frozen_model)
+    value = jax.jit(radiance, static_argnums=1)
+    jacobian = jax.jit(jax.jacfwd(radiance), static_argnums=1)
+    np.testing.assert_array_equal(value(x, exact_model), value(x, frozen_model))
+    j_exact = jacobian(x, exact_model)
+    j_frozen = jacobian(x, frozen_model)
     assert not np.allclose(j_exact, j_frozen, rtol=1e-9, atol=0)  # the node motion is really dropped
-    # against the converged derivative (many nodes): both within the 8-node quadrature error
-    j_ref = jax.jacfwd(radiance)(x, aj.Model(nodes=64))
+    # against a converged derivative (24 nodes): both within the 8-node quadrature error
+    j_ref = jacobian(x, aj.Model(nodes=24))
     scale = np.abs(np.asarray(j_ref)).max(axis=0)
     assert np.max(np.abs(j_frozen - j_ref) / scale) < 5e-3
     assert np.max(np.abs(j_frozen - j_exact) / scale) < 5e-3

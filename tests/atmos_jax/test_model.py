@@ -155,6 +155,7 @@ def test_gradients_match_finite_differences_float64():
     v = jnp.asarray(VIEWS[::3])
     base = aj.Params.from_turbidity(3.0, v=3.5, g=0.7)
 
+    @jax.jit
     def f(x):
         p = base.replace(c=x[0] * 1e-17, v=x[1], K=x[2], p_n=x[3], g=x[4])
         return aj.sky_radiance(v, sun, p, aj.Model())
@@ -162,6 +163,7 @@ def test_gradients_match_finite_differences_float64():
     x0 = jnp.asarray([13.0, 3.5, 0.6777, 0.0279, 0.7])
     check_grads(f, (x0,), order=1, modes=["fwd", "rev"], eps=1e-5, atol=1e-8, rtol=1e-4)
 
+    @jax.jit
     def t(x):
         p = base.replace(c=x[0] * 1e-17, v=x[1])
         return aj.transmittance(aj.sun_direction(70.0, 0.0), p, aj.Model())
@@ -189,6 +191,6 @@ def test_scans_share_the_multiple_scattering_solve_per_sun():
     idx = jnp.asarray([0, 1, 0, 1, 1])
     m = aj.Model(multiple_scattering="sos-fast", spectral="spectrum", wavelengths_nm=(440.0, 870.0))
     p = aj.Params.from_turbidity(2.5)
-    joint = np.asarray(aj.sky_radiance_scans(v, suns, idx, p, m))
-    each = np.asarray(aj.sky_radiance(v, suns[idx], p, m))
+    joint = np.asarray(jax.jit(aj.sky_radiance_scans, static_argnums=4)(v, suns, idx, p, m))
+    each = np.asarray(jax.jit(aj.sky_radiance, static_argnums=3)(v, suns[idx], p, m))
     np.testing.assert_allclose(joint, each, rtol=1e-10)
