@@ -79,7 +79,14 @@ def sky_radiance(view_dirs, sun_dir, c, v, K, p_n, g, nodes=8, spherical=True, h
         mu = np.maximum(mu, 1e-4)
         S, L, L_m = TOP / mu, h_r / mu, h_m / mu
     a = -np.expm1(-S / L)
-    k = np.maximum(beta_r.min() * L * a + beta_m.min() * L_m, 1e-6)
+    if spherical:  # the sun's optical lengths at the observer (the node map uses k_view - k_sun)
+        mu_sun0 = max(sun[2], 0.0)
+        sun_r, sun_m = h_r * chapman(R_EARTH / h_r, mu_sun0), h_m * chapman(R_EARTH / h_m, mu_sun0)
+    else:
+        mu_sun0 = max(sun[2], 1e-4)
+        sun_r, sun_m = h_r / mu_sun0, h_m / mu_sun0
+    k_view = beta_r.min() * L * a + beta_m.min() * L_m
+    k = np.maximum(k_view - (beta_r.min() * sun_r + beta_m.min() * sun_m), 1e-6)
     b = -np.expm1(-k)
     y = -np.log1p(-x * b) / k
     dy = b / (k * (1.0 - x * b))
