@@ -53,7 +53,12 @@ def _map_chunks(fn, n_pixels: int, chunk_pixels: int):
     if n_chunks == 1:
         out = fn(indices[0])[None]
     else:
-        out = jax.lax.map(fn, indices)
+        # each step returns its chunk channel-major, (C, chunk): the model computes channels
+        # x pixels, and a (chunk, C) result would make XLA fuse the transpose into the band
+        # loop (a transposing loop that runs 2-3x slower on CPU); the one transpose after the
+        # loop is a cheap copy
+        out = jax.lax.map(lambda i: jnp.moveaxis(fn(i), 0, -1), indices)
+        out = jnp.moveaxis(out, -1, 1)
     return out.reshape((n_chunks * chunk,) + out.shape[2:])[:n_pixels]
 
 

@@ -114,13 +114,15 @@ def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array,
     k = -(-n // _CHUNK_ROWS)
     pad = k * _CHUNK_ROWS - n
     d = jnp.concatenate([dirs, jnp.broadcast_to(dirs[:1], (pad, 3))]).reshape(k, _CHUNK_ROWS, 3)
+    # each step returns its chunk channel-major (C, rows), transposed once after the loop: a
+    # (rows, C) result makes XLA fuse the transpose into the band loop (2-3x slower on CPU)
     if one_sun:
-        rad = jax.lax.map(lambda dc: atmos_jax.sky_radiance(dc, args.suns[0], params, model), d)
+        rad = jax.lax.map(lambda dc: atmos_jax.sky_radiance(dc, args.suns[0], params, model).T, d)
     else:
         sd = args.obs.sun_dirs
         sd = jnp.concatenate([sd, jnp.broadcast_to(sd[:1], (pad, 3))]).reshape(k, _CHUNK_ROWS, 3)
-        rad = jax.lax.map(lambda ds: atmos_jax.sky_radiance(ds[0], ds[1], params, model), (d, sd))
-    return rad.reshape(k * _CHUNK_ROWS, -1)[:n] * args.obs.scale
+        rad = jax.lax.map(lambda ds: atmos_jax.sky_radiance(ds[0], ds[1], params, model).T, (d, sd))
+    return jnp.swapaxes(rad, 1, 2).reshape(k * _CHUNK_ROWS, -1)[:n] * args.obs.scale
 
 
 def profiled_exposure(pred: Float[Array, "N C"], obs: Observation) -> Float[Array, " C"]:
