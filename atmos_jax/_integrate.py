@@ -229,12 +229,11 @@ def view_nodes_node_major(
     # negative k helps only marginally and costs the aerosol layer at 4-6 nodes.
     k = jnp.maximum(k_view - k_sun, 1e-6)
     b = -jnp.expm1(-k)
+    inv_k = 1.0 / k  # per pixel; the per-node divisions below are merged (divisions dominate the CPU cost)
     xb = x * b
-    y = -jnp.log1p(-xb) / k
-    dy = b / (k * (1.0 - xb))
-    q = a * y
+    q = a * (-jnp.log1p(-xb) * inv_k)
     s = -L * jnp.log1p(-q)
-    ws = w * dy * a * L / (1.0 - q)
+    ws = w * (b * inv_k) * a * L / ((1.0 - xb) * (1.0 - q))
     if spherical:
         h = altitude_from_radius(R, mu, s, R)
         r = R + h
@@ -346,8 +345,8 @@ def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path
         l_r = H_r * (rho_r / mu0 - em_r / mu)
         l_m = H_m * (rho_m / mu0 - em_m / mu)
         return rho_r, rho_m, l_r, l_m
-    rho_r = jnp.exp(-nodes.h / H_r)
-    rho_m = jnp.exp(-nodes.h / H_m)
+    rho_r = jnp.exp(nodes.h * (-1.0 / H_r))  # scalar reciprocals: multiplies, not per-node divisions
+    rho_m = jnp.exp(nodes.h * (-1.0 / H_m))
     if sun_path == "quadrature":
         l_r = _reference_optical_length(nodes, mu_view, H_r, n_sun)
         l_m = _reference_optical_length(nodes, mu_view, H_m, n_sun)
