@@ -6,6 +6,10 @@ panorama renders in 128 chunks of 65536 pixels. The pixel count is padded to a
 multiple of the chunk size and the result cropped. Directions are computed per
 chunk from pixel indices, so the full direction image is never held.
 
+A chunk with no pixel above the horizon (and, for cameras, inside the image)
+is not computed (``lax.cond``; the model gives 0 there): an equirectangular
+panorama pays for its sky half only.
+
 Both functions are jitted (``equinox.filter_jit``): one compile per camera
 model and image shape, model configuration and chunk size. They are
 differentiable with respect to ``params`` (and the camera's and sun's float
@@ -62,8 +66,26 @@ def _map_chunks(fn, n_pixels: int, chunk_pixels: int):
     return out.reshape((n_chunks * chunk,) + out.shape[2:])[:n_pixels]
 
 
+def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, skip_dark: bool):
+    """``radiance_fn(...)`` for a chunk, or zeros without computing when no pixel is ``seen``.
+
+    Only for the package's ``sky_radiance`` (``skip_dark``), which is 0 below the horizon;
+    ``seen``: (chunk,) pixels that may be lit (above the horizon, inside the image).
+    """
+    def compute():
+        return radiance_fn(view_dirs, sun_dir, params, model)
+
+    if not skip_dark:
+        return compute()
+    from ._integrate import HORIZON_TOLERANCE
+
+    lit = seen & (view_dirs[:, 2] >= -HORIZON_TOLERANCE)
+    shape = jax.eval_shape(compute)
+    return jax.lax.cond(jnp.any(lit), compute, lambda: jnp.zeros(shape.shape, shape.dtype))
+
+
 @eqx.filter_jit
-def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn):
+def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn, skip_dark):
     width, height = camera.width, camera.height
     dtype = jnp.result_type(camera._dtype(), sun_dir)
 
@@ -71,9 +93,9 @@ def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radi
         rows = (flat_index // width).astype(dtype) + 0.5
         cols = (flat_index % width).astype(dtype) + 0.5
         view_dirs = camera.pixel_directions(cols, rows)
-        radiance = radiance_fn(view_dirs, sun_dir, params, model)
+        valid = camera.pixel_valid(cols, rows) if mask_invalid else jnp.ones(flat_index.shape, bool)
+        radiance = _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, valid, skip_dark)
         if mask_invalid:
-            valid = camera.pixel_valid(cols, rows)
             radiance = jnp.where(valid[:, None], radiance, jnp.zeros_like(radiance))
         return radiance
 
@@ -116,11 +138,11 @@ def render(
     """
     fn = _sky_radiance() if radiance_fn is None else radiance_fn
     sun_dir = jnp.asarray(sun_dir)
-    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), fn)
+    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), fn, radiance_fn is None)
 
 
 @eqx.filter_jit
-def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radiance_fn):
+def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radiance_fn, skip_dark):
     batch_shape = view_dirs.shape[:-1]
     flat_dirs = view_dirs.reshape(-1, 3)
     n = flat_dirs.shape[0]
@@ -129,7 +151,9 @@ def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radi
         return jnp.zeros(batch_shape + probe.shape[1:], probe.dtype)
 
     def chunk_fn(flat_index):
-        return radiance_fn(flat_dirs[flat_index], sun_dir, params, model)
+        dirs = flat_dirs[flat_index]
+        return _radiance_unless_dark(radiance_fn, dirs, sun_dir, params, model, jnp.ones(flat_index.shape, bool),
+                                     skip_dark)
 
     flat = _map_chunks(chunk_fn, n, chunk_pixels)
     return flat.reshape(batch_shape + flat.shape[1:])
@@ -162,4 +186,5 @@ def render_directions(
     view_dirs = jnp.asarray(view_dirs)
     if view_dirs.shape[-1:] != (3,):
         raise ValueError(f"view_dirs must have shape (..., 3), got {view_dirs.shape}")
-    return _render_directions_jit(view_dirs, jnp.asarray(sun_dir), params, model, int(chunk_pixels), fn)
+    return _render_directions_jit(view_dirs, jnp.asarray(sun_dir), params, model, int(chunk_pixels), fn,
+                                  radiance_fn is None)

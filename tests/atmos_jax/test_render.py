@@ -124,3 +124,24 @@ def test_real_model_gradient_through_render():
     grads = jax.grad(total)(Params.from_turbidity(3.0))
     values = [float(x) for x in jax.tree_util.tree_leaves(grads)]
     assert all(np.isfinite(values)) and grads.c != 0 and grads.g != 0
+
+
+def test_chunks_below_the_horizon_are_skipped_with_the_same_result_and_gradient():
+    """Default sky_radiance: dark chunks are not computed (lax.cond); the result and gradient equal the full run."""
+    from atmos_jax import Model, Params, sky_radiance, sun_direction
+
+    model = Model(geometry="plane-parallel", nodes=2)
+    cam = EquirectangularCamera(8, 8)  # the lower 4 rows look below the horizon: chunks of 16 skip 2 of 4
+    sun = sun_direction(60.0, 100.0)
+    p = Params.from_turbidity(3.0)
+    skipped = render(cam, sun, p, model, chunk_pixels=16)
+    computed = render(cam, sun, p, model, chunk_pixels=16, radiance_fn=sky_radiance)  # custom fn: never skipped
+    np.testing.assert_array_equal(np.asarray(skipped), np.asarray(computed))
+    assert np.asarray(skipped)[:4].max() > 0 and np.asarray(skipped)[4:].max() == 0
+    dirs = cam.directions()
+    np.testing.assert_array_equal(np.asarray(render_directions(dirs, sun, p, model, chunk_pixels=16)),
+                                  np.asarray(skipped))
+    g1 = jax.grad(lambda q: jnp.sum(render(cam, sun, q, model, chunk_pixels=16)))(p)
+    g2 = jax.grad(lambda q: jnp.sum(render(cam, sun, q, model, chunk_pixels=16, radiance_fn=sky_radiance)))(p)
+    np.testing.assert_allclose(float(g1.c), float(g2.c), rtol=1e-12)
+    assert float(g1.c) != 0
