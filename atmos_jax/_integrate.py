@@ -100,8 +100,13 @@ def inscattering_plane_parallel_layers(
     ``scatter_*`` are angular coefficients ``beta_i f_i(theta)`` (1/(m sr)),
     ``ext_*`` extinction coefficients (1/m).
     """
-    mu = jnp.maximum(mu_view, _PP_MU_MIN)[:, None]
+    # computed band-major, (B, P), and transposed at the end (renders transpose back per chunk,
+    # so the pixel axis stays innermost; see atmos_jax._render)
+    mu = jnp.maximum(mu_view, _PP_MU_MIN)[None, :]
     mu0 = jnp.maximum(jnp.asarray(mu_sun), _PP_MU_MIN)
+    mu0 = mu0.T if mu0.ndim == 2 else mu0  # a per-direction (P, 1) sun -> (1, P)
+    scatter_r, scatter_m = scatter_r.T, scatter_m.T
+    ext_r, ext_m = ext_r[:, None], ext_m[:, None]
     z_lo = jnp.minimum(height_r, height_m)
     z_hi = jnp.maximum(height_r, height_m)
 
@@ -125,7 +130,7 @@ def inscattering_plane_parallel_layers(
         # int_0^ds exp(-(t0 + (t1 - t0) u / ds)) du, stable for any sign of t1 - t0
         seg = ds * jnp.exp(-jnp.minimum(t0, t1)) * one_minus_exp_over_x(jnp.abs(t1 - t0))
         total = total + sca * seg
-    return total
+    return total.T
 
 
 class ViewNodes:

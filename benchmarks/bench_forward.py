@@ -1,4 +1,4 @@
-"""Forward model: 512x512 frame time (median of >= 5 after compile), compile time, error vs a converged reference.
+"""Forward model: 512x512 frame time (median of 9 after compile), compile time, error vs a converged reference.
 
 Error: max and RMS relative error over the visible dome (a sparse direction
 set: an equal-angle grid plus rings within 5 deg of the horizon and of the
@@ -102,7 +102,7 @@ def run(quick: bool = False) -> dict:
             v = jnp.asarray(frame, dtype)
             s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), dtype)
             pp = p.astype(dtype)
-            first, med, ts = timed(lambda: render_directions(v, s, pp, model, chunk_pixels=CHUNK))
+            first, med, ts = timed(lambda: render_directions(v, s, pp, model, chunk_pixels=CHUNK), repeats=9)
             row = dict(label=label, geometry=model.geometry, nodes=model.nodes, spectral=model.spectral,
                        n_bands=len(model.band_wavelengths_nm), dtype=dt, density=model.density,
                        frame_ms=med * 1e3, compile_s=first - med, times_ms=[t * 1e3 for t in ts])
@@ -121,7 +121,7 @@ def run(quick: bool = False) -> dict:
         v = jnp.asarray(frame, jnp.float32)
         s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), jnp.float32)
         pp = p.astype(jnp.float32)
-        first, med, ts = timed(lambda: render_skyview(v, s, pp, model, nz, na, tn))
+        first, med, ts = timed(lambda: render_skyview(v, s, pp, model, nz, na, tn), repeats=9)
         row = dict(label=f"sky-view table {nz}x{na}", geometry="spherical", nodes=tn, spectral="rgb", n_bands=3,
                    dtype="float32", density="exponential", frame_ms=med * 1e3, compile_s=first - med,
                    times_ms=[t * 1e3 for t in ts])

@@ -163,7 +163,7 @@ def markdown(res: dict, meta: dict) -> str:
     fw = res.get("forward")
     if fw:
         ref = fw["reference"]
-        L += ["", "## Forward model (512x512, median of 5 after compile)", "",
+        L += ["", "## Forward model (512x512, median of 9 after compile)", "",
               f"Error vs reference (spherical, sun_path=quadrature, {ref['nodes']} x {ref['sun_nodes']} nodes, "
               f"float64) on a {ref['error_grid']}x{ref['error_grid']} dome grid + horizon band + rings around the "
               "sun; T = Preetham turbidity 3; horizon = zenith >= 85 deg, sun = within 5 deg of the sun.", "",
