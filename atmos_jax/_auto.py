@@ -1,7 +1,7 @@
 """Choosing the cheapest ``Model`` configuration a scene needs (``Model.auto``).
 
 The rule: list candidate configurations (geometry x view-node count) in order
-of a cost model calibrated on CPU timings (plane-parallel node ~ 0.45 of a
+of a cost model calibrated on CPU timings (plane-parallel node ~ 0.6 of a
 spherical node), evaluate each on a sparse sample (at most ``max_samples``) of
 the scene's own view directions, and return the first whose maximum relative
 error against a converged reference (same physics and spectral mode, spherical
@@ -33,10 +33,11 @@ from ._params import Params
 
 __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample"]
 
-#: Cost of one view node relative to a spherical node (measured: 512x512 RGB, 8 nodes,
-#: plane-parallel ~ 0.45 of spherical on a 2-core CPU; per-pixel overhead ~ 1 node).
-_GEOMETRY_COST = {"plane-parallel": 0.45, "spherical": 1.0}
-_PER_PIXEL_OVERHEAD_NODES = 1.0
+#: Cost of one view node relative to a spherical node (measured, ``benchmarks/results/summary.md``:
+#: 512x512 RGB float32 on a 2-core CPU, plane-parallel 0.5-0.8 of spherical at 4-64 nodes; a
+#: spherical frame ~ 7 ms + 2.4 ms per node, i.e. a per-pixel overhead of ~ 3 nodes).
+_GEOMETRY_COST = {"plane-parallel": 0.6, "spherical": 1.0}
+_PER_PIXEL_OVERHEAD_NODES = 3.0
 #: Node counts tried per geometry.
 NODE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32)
 
