@@ -138,11 +138,13 @@ class ViewNodes:
 
     Attributes (shapes ``(P, n)``): ``s`` path length (m), ``w`` weights (m),
     ``h`` altitude (m), ``mu_sun`` local sun zenith cosine, ``mu_view`` local
-    view zenith cosine at each node.
+    view zenith cosine at each node; ``sun_up`` (scalar bool or None): the sun
+    is above the local horizon everywhere along every ray, from geometry alone.
     """
 
-    def __init__(self, s, w, h, mu_sun, mu_view):
+    def __init__(self, s, w, h, mu_sun, mu_view, sun_up=None):
         self.s, self.w, self.h, self.mu_sun, self.mu_view = s, w, h, mu_sun, mu_view
+        self.sun_up = sun_up
 
 
 def view_nodes(
@@ -178,7 +180,7 @@ def view_nodes(
         mu_view, cos_theta, mu_sun, cluster_height, n_nodes, spherical, cluster_extinction, aerosol_extinction,
         aerosol_height,
     )
-    return ViewNodes(nodes.s.T, nodes.w.T, nodes.h.T, nodes.mu_sun.T, nodes.mu_view.T)
+    return ViewNodes(nodes.s.T, nodes.w.T, nodes.h.T, nodes.mu_sun.T, nodes.mu_view.T, nodes.sun_up)
 
 
 def view_nodes_node_major(
@@ -239,16 +241,21 @@ def view_nodes_node_major(
     q = a * (-jnp.log1p(-xb) * inv_k)
     s = -L * jnp.log1p(-q)
     ws = w * (b * inv_k) * a * L / ((1.0 - xb) * (1.0 - q))
+    sun_up = None
     if spherical:
         h = altitude_from_radius(R, mu, s, R)
         r = R + h
         mu_s = (R * mu_sun + s * ct) / r
         mu_v = (R * mu + s) / r
+        # R mu_sun + s ct is linear in s: >= 0 at both ends of every ray means the sun is above the
+        # local horizon at every node. Geometry only (no parameters), so under vmap over parameters
+        # (MCMC walkers) the predicate stays unbatched and lax.cond really skips the other branch.
+        sun_up = jnp.all(R * mu_sun + S * jnp.minimum(ct, 0.0) >= 0.0) & jnp.all(jnp.asarray(mu_sun) >= 0.0)
     else:
         h = s * mu
         mu_s = jnp.broadcast_to(jnp.asarray(mu_sun, dtype), s.shape)
         mu_v = jnp.broadcast_to(mu, s.shape)
-    return ViewNodes(s, ws, h, mu_s, mu_v)
+    return ViewNodes(s, ws, h, mu_s, mu_v, sun_up)
 
 
 def _reference_optical_length(nodes: ViewNodes, mu_view, H, n_sun: int):
@@ -296,14 +303,15 @@ def _top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
     return l_r, l_m
 
 
-def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m):
+def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m, sun_up=None):
     """Optical lengths from radius ``r`` toward the sun (local cosine ``mu_s``, any sign), two species.
 
     Same values as :func:`optical_length_to_top_spherical` (Chapman, the
     tangent-point reflection for ``mu_s < 0``, a huge length for rays that meet
     the ground), with the density factors ``rho_i = exp(-h / H_i)`` passed in.
     When the sun is above the local horizon at every node (``mu_s >= 0``, the
-    usual case for a sun more than ~10 deg up) the downward branch is skipped
+    usual case for a sun more than ~10 deg up; ``sun_up`` when the caller knows
+    it from geometry, else checked on ``mu_s``) the downward branch is skipped
     at run time (``lax.cond``; same values, about 20 % less work in float64).
     """
 
@@ -330,7 +338,7 @@ def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m):
         return l_r, l_m
 
     operands = (r, mu_s, rho_r, rho_m)
-    return jax.lax.cond(jnp.min(mu_s) >= 0, upward, any_sign, operands)
+    return jax.lax.cond(jnp.min(mu_s) >= 0 if sun_up is None else sun_up, upward, any_sign, operands)
 
 
 def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path: str, n_sun: int):
@@ -363,7 +371,7 @@ def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path
     one = jnp.ones_like(mu0)
     top0_r, top0_m = _top_lengths_up(jnp.full_like(mu0, R), mu0, one, one, H_r, H_m)
     tops_r, tops_m = _top_lengths_up(r, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
-    sun_r, sun_m = _sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m)
+    sun_r, sun_m = _sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
     l_r = jnp.maximum(top0_r - tops_r, 0.0) + sun_r
     l_m = jnp.maximum(top0_m - tops_m, 0.0) + sun_m
     return rho_r, rho_m, l_r, l_m
