@@ -1,0 +1,106 @@
+"""Which ``atmos_jax.Model`` a fit uses: ``Model.auto`` for a scene or measured directions, names, colours.
+
+``auto_model`` runs ``atmos_jax.Model.auto`` on a scene (image fits: the camera's
+directions) and ``auto_model_directions`` on measured directions (spectra, AERONET
+scans: the lowest sun, the shortest/middle/longest wavelengths); both return the
+model and the JSON-able facts that go into ``result.json``
+(``observation.model_choice``). ``image_model`` sets a photo's spectral fields;
+``with_multiple_scattering`` resolves a model name plus the multiple-scattering
+default of absolute data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._observation import choose_model
+
+__all__ = ["AUTO_TOLERANCE", "atmos_jax_model", "auto_model", "auto_model_directions", "image_model", "mdl_ms",
+           "with_multiple_scattering"]
+
+
+def atmos_jax_model():
+    """The default ``atmos_jax.Model`` (imported late)."""
+    import atmos_jax
+
+    return atmos_jax.Model()
+
+
+AUTO_TOLERANCE = 0.01
+
+
+def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths_nm=(400.0, 550.0, 700.0)):
+    """``Model.auto`` for a scene: (model, JSON-able facts about the choice for ``result.json``).
+
+    The cheapest geometry / node count whose maximum relative error on a sample
+    of the scene's own directions (128) at ``wavelengths_nm`` (three bands
+    spanning the scene's spectrum), against the converged reference of the same
+    single-scattering physics, stays under ``0.8 * tolerance`` (see
+    ``atmos_jax._auto``). Multiple scattering, where ``base`` has it, is kept
+    in the returned model but not part of the judgement (its own error is
+    measured in ``benchmarks/validation.md``).
+    """
+    import atmos_jax
+
+    # judged on three bands spanning the spectrum (the node/geometry error is smooth in wavelength):
+    # the candidates' compiles and the reference then cost far less than with every band
+    wl = tuple(float(w) for w in wavelengths_nm)
+    proxy = base.replace(spectral="spectrum", wavelengths_nm=wl, solar="flat", camera=None,
+                         multiple_scattering="none")
+    chosen, info = atmos_jax.Model.auto(scene, tolerance, proxy, return_info=True, max_samples=128)
+    mdl = base.replace(geometry=chosen.geometry, nodes=chosen.nodes, integration=chosen.integration,
+                       sun_path=chosen.sun_path)
+    bands = "/".join(f"{w:g}" for w in wl)
+    facts = {"rule": f"cheapest (geometry, nodes) with max relative error <= 0.8 x tolerance at {bands} nm on "
+                      "the scene's sampled directions (single scattering) against a spherical, nested-quadrature "
+                      "256x128-node float64 reference",
+             "tolerance": tolerance, "met": bool(info["ok"]), "error_max": float(info["error_max"]),
+             "error_rms": float(info["error_rms"]), "n_samples": int(info["n_samples"]),
+             "geometry": mdl.geometry, "nodes": mdl.nodes, "judged_wavelengths_nm": list(wl),
+             "candidates": [{"geometry": c["model"].geometry, "nodes": c["model"].nodes,
+                             "error_max": float(c["error_max"])} for c in info["candidates"]]}
+    return mdl, facts
+
+
+def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE):
+    """``auto_model`` for measured directions (spectra, AERONET scans): (model, facts); appends a note.
+
+    With several suns the lowest one is judged (errors grow toward the horizon),
+    so one configuration (one compile) serves every row; the bands judged are
+    the shortest, middle and longest measured wavelengths.
+    """
+    sun_dirs = np.asarray(sun_dirs, float).reshape(-1, 3)
+    sun = sun_dirs[int(np.argmin(sun_dirs[:, 2]))]
+    view_dirs = np.unique(np.round(np.asarray(view_dirs, float).reshape(-1, 3), 9), axis=0)
+    wl = np.sort(np.asarray(wavelengths_nm, float))
+    bands = (wl[0], wl[len(wl) // 2], wl[-1]) if len(wl) >= 3 else tuple(wl)
+    mdl, facts = auto_model(base, {"sun_dir": sun, "view_dirs": view_dirs}, tolerance, bands)
+    facts["judged_sun_zenith_deg"] = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
+    notes.append(f"model auto: {mdl.geometry}, {mdl.nodes} nodes; estimated max relative error "
+                 f"{facts['error_max']:.2e} (single scattering) on {facts['n_samples']} of the measured directions "
+                 f"at sun zenith {facts['judged_sun_zenith_deg']:.1f} deg")
+    return mdl, facts
+
+
+def image_model(base, color_space: str = "linear-srgb", color_camera: str | None = None):
+    """The base Model with the spectral fields of a photo's colour space (solar-weighted colours)."""
+    spectral = {"linear-srgb": "linear-srgb", "srgb": "linear-srgb", "xyz": "xyz", "camera": "camera"}[color_space]
+    return base.replace(spectral=spectral, camera=color_camera if spectral == "camera" else None,
+                        solar="astm-g173", wavelengths_nm=None)
+
+
+def mdl_ms(model) -> str:
+    """The multiple-scattering setting of a Model, in words."""
+    return "off (single scattering)" if model.multiple_scattering == "none" else model.multiple_scattering
+
+
+def with_multiple_scattering(model, hints: dict, multiple_scattering: str | None):
+    """The base Model: a Model object as given; a name via ``choose_model`` plus ``multiple_scattering``
+    (unless the JSON named that field itself, or ``multiple_scattering`` is None)."""
+    if not isinstance(model, (str, type(None))):
+        return model
+    base = choose_model(model, hints)
+    named = isinstance(model, str) and "multiple_scattering" in model
+    if multiple_scattering is not None and not named:
+        base = base.replace(multiple_scattering=multiple_scattering)
+    return base
