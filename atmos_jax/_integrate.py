@@ -303,16 +303,16 @@ def _top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
     return l_r, l_m
 
 
-def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m, sun_up=None):
+def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m, sun_up):
     """Optical lengths from radius ``r`` toward the sun (local cosine ``mu_s``, any sign), two species.
 
     Same values as :func:`optical_length_to_top_spherical` (Chapman, the
     tangent-point reflection for ``mu_s < 0``, a huge length for rays that meet
     the ground), with the density factors ``rho_i = exp(-h / H_i)`` passed in.
-    When the sun is above the local horizon at every node (``mu_s >= 0``, the
-    usual case for a sun more than ~10 deg up; ``sun_up`` when the caller knows
-    it from geometry, else checked on ``mu_s``) the downward branch is skipped
-    at run time (``lax.cond``; same values, about 20 % less work in float64).
+    When ``sun_up`` (the sun above the local horizon at every node, from the
+    ray geometry: :attr:`ViewNodes.sun_up`; the usual case for a sun more than
+    ~10 deg up) the downward branch is skipped at run time (``lax.cond``; same
+    values, about 20 % less work in float64).
     """
 
     def upward(operands):
@@ -338,7 +338,7 @@ def _sun_lengths_spherical(r, mu_s, rho_r, rho_m, H_r, H_m, sun_up=None):
         return l_r, l_m
 
     operands = (r, mu_s, rho_r, rho_m)
-    return jax.lax.cond(jnp.min(mu_s) >= 0 if sun_up is None else sun_up, upward, any_sign, operands)
+    return jax.lax.cond(sun_up, upward, any_sign, operands)
 
 
 def _path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path: str, n_sun: int):

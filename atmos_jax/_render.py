@@ -69,8 +69,9 @@ def _map_chunks(fn, n_pixels: int, chunk_pixels: int):
 def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, skip_dark: bool):
     """``radiance_fn(...)`` for a chunk, or zeros without computing when no pixel is ``seen``.
 
-    Only for the package's ``sky_radiance`` (``skip_dark``), which is 0 below the horizon;
-    ``seen``: (chunk,) pixels that may be lit (above the horizon, inside the image).
+    Only for the package's ``sky_radiance`` (``skip_dark``), which is 0 below the horizon and
+    returns ``(chunk, model.n_channels)`` in the directions' float dtype; ``seen``: (chunk,) pixels
+    that may be lit (above the horizon, inside the image).
     """
     def compute():
         return radiance_fn(view_dirs, sun_dir, params, model)
@@ -78,10 +79,11 @@ def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, 
     if not skip_dark:
         return compute()
     from ._integrate import HORIZON_TOLERANCE
+    from ._model import _float_dtype
 
     lit = seen & (view_dirs[:, 2] >= -HORIZON_TOLERANCE)
-    shape = jax.eval_shape(compute)
-    return jax.lax.cond(jnp.any(lit), compute, lambda: jnp.zeros(shape.shape, shape.dtype))
+    dark = jnp.zeros((view_dirs.shape[0], model.n_channels), _float_dtype(view_dirs))
+    return jax.lax.cond(jnp.any(lit), compute, lambda: dark)
 
 
 @eqx.filter_jit
