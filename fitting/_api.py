@@ -43,7 +43,7 @@ from ._observation import (DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel,
                            spectra_observation)
 from ._parameters import BOUNDS, DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, parse_free
 from ._model_choice import (AUTO_TOLERANCE, atmos_jax_model, auto_model, auto_model_directions,  # noqa: F401
-                            image_model, mdl_ms, with_multiple_scattering)
+                            image_model, is_auto, mdl_ms, with_multiple_scattering)
 from ._result import FitResult, provenance
 
 __all__ = ["fit_image", "fit_spectra", "fit_aeronet", "fit_observation", "sample_posterior",
@@ -223,7 +223,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
         inputs[str(mpath)] = file_sha256(mpath)
     usable = validate_image(img, user_mask)
     auto_info = None
-    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+    if is_auto(model):
         mdl, auto_info = auto_model(image_model(atmos_jax_model(), sc.color_space, sc.color_camera),
                                     {"sun_dir": _sun_vector(sc), "camera": camera})
     else:
@@ -327,7 +327,7 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
                                     sun_cone_deg=sun_cone_deg)
     base = with_multiple_scattering(model, {"kind": "spectra"}, multiple_scattering if exposure == "fixed" else None)
     choice = None
-    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+    if is_auto(model):
         base, choice = auto_model_directions(base, vd, sd, info.wavelengths_nm, notes)
     mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
     notes.append(f"multiple scattering {mdl_ms(mdl)}")
@@ -378,8 +378,6 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         inversion (alpha 440-870, tau 440) beside our values.
     """
     require_float64()
-    import atmos_jax
-
     from ._io_aeronet import AeronetSequence, find_sequence, load_aeronet_sequences
     from ._io_image import file_sha256
 
@@ -394,37 +392,19 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         raise InputError("the AERONET file holds no complete scan sequence", "give another file")
     base = with_multiple_scattering(model, {"kind": "aeronet"}, multiple_scattering)
     keep_nm = None if channels_nm is None else {int(c) for c in channels_nm}
+    scans = [_aeronet_points(q, keep_nm) for q in seqs]  # (points, view dirs, sun dirs) per sequence
     choice, choice_notes = None, []
-    if isinstance(model, (str, type(None))) and model in (None, "auto"):
+    if is_auto(model):
         # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
-        pts = [q.points() for q in seqs]
-        vd_all = np.concatenate([np.asarray(atmos_jax.direction_from_angles(
-            np.radians(p["view_zenith_deg"]), np.radians(p["view_azimuth_deg"]))) for p in pts])
-        sd_all = np.concatenate([np.asarray(atmos_jax.direction_from_angles(
-            np.radians(p["sun_zenith_deg"]), np.radians(p["sun_azimuth_deg"]))) for p in pts])
-        wl_all = np.concatenate([p["wavelength_nm"] for p in pts])
-        if keep_nm is not None:
-            wl_keep = np.concatenate([p["wavelength_nm"][np.isin(p["nominal_nm"].astype(int), list(keep_nm))]
-                                      for p in pts])
-            wl_all = wl_keep if wl_keep.size else wl_all
-        base, choice = auto_model_directions(base, vd_all, sd_all, np.unique(wl_all), choice_notes)
+        base, choice = auto_model_directions(base, np.concatenate([vd for _, vd, _ in scans]),
+                                             np.concatenate([sd for _, _, sd in scans]),
+                                             np.unique(np.concatenate([p["wavelength_nm"] for p, _, _ in scans])),
+                                             choice_notes)
     out = []
-    for q in seqs:
-        p = q.points()
-        if keep_nm is not None:
-            sel = np.isin(p["nominal_nm"].astype(int), list(keep_nm))
-            p = {k: v[sel] for k, v in p.items()}
-            if not sel.any():
-                raise InputError(f"the sequence at {q.start_time.isoformat()} has none of the channels "
-                                 f"{sorted(keep_nm)} nm", "give other channels_nm (or None for all)")
-        notes = list(choice_notes)
-        notes += [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; each scan "
-                 "uses its own sun zenith"]
+    for q, (p, vd, sd) in zip(seqs, scans):
+        notes = choice_notes + [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; "
+                                "each scan uses its own sun zenith"]
         scale, _ = _unit_scale("W m-2 sr-1 nm-1", _day_of_year(q.start_time), bandwidth_nm, notes)
-        vd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["view_zenith_deg"]),
-                                                        np.radians(p["view_azimuth_deg"])))
-        sd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["sun_zenith_deg"]),
-                                                        np.radians(p["sun_azimuth_deg"])))
         n_rows = len(np.unique(np.round(np.concatenate([vd, sd], axis=1), 9), axis=0))
         obs, info = spectra_observation(p["wavelength_nm"], vd, sd, p["radiance"], scale_per_nm=scale, noise=noise,
                                         exposure="fixed", robust=robust, sun_cone_deg=sun_cone_deg,
@@ -445,6 +425,24 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         res.reference = _aeronet_reference(q, res)
         out.append(res)
     return out
+
+
+def _aeronet_points(q, keep_nm):
+    """(points, view directions, sun directions) of sequence ``q``, restricted to the channels ``keep_nm``."""
+    import atmos_jax
+
+    p = q.points()
+    if keep_nm is not None:
+        sel = np.isin(p["nominal_nm"].astype(int), list(keep_nm))
+        if not sel.any():
+            raise InputError(f"the sequence at {q.start_time.isoformat()} has none of the channels "
+                             f"{sorted(keep_nm)} nm", "give other channels_nm (or None for all)")
+        p = {k: v[sel] for k, v in p.items()}
+    vd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["view_zenith_deg"]),
+                                                    np.radians(p["view_azimuth_deg"])))
+    sd = np.asarray(atmos_jax.direction_from_angles(np.radians(p["sun_zenith_deg"]),
+                                                    np.radians(p["sun_azimuth_deg"])))
+    return p, vd, sd
 
 
 def _aeronet_ssa(ssa, q, names, fixed, notes: list):

@@ -77,8 +77,7 @@ def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> Fit
     (``Model.differentiate_nodes=False``): the same residuals, Jacobians about
     6x cheaper and within the quadrature error of the exact ones.
     """
-    if getattr(model, "differentiate_nodes", False):
-        model = model.replace(differentiate_nodes=False)
+    model = model.replace(differentiate_nodes=False)
     vec = jnp.asarray([float(fixed.get(n, DEFAULT_FIXED[n])) for n in PARAMETER_ORDER], jnp.result_type(float))
     suns, index = np.unique(np.asarray(obs.sun_dirs), axis=0, return_inverse=True)
     return FitArgs(obs=obs, fixed=vec, suns=jnp.asarray(suns, vec.dtype), sun_index=jnp.asarray(index.reshape(-1)),

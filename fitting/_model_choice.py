@@ -15,8 +15,8 @@ import numpy as np
 
 from ._observation import choose_model
 
-__all__ = ["AUTO_TOLERANCE", "atmos_jax_model", "auto_model", "auto_model_directions", "image_model", "mdl_ms",
-           "with_multiple_scattering"]
+__all__ = ["AUTO_TOLERANCE", "atmos_jax_model", "auto_model", "auto_model_directions", "image_model", "is_auto",
+           "mdl_ms", "with_multiple_scattering"]
 
 
 def atmos_jax_model():
@@ -27,6 +27,11 @@ def atmos_jax_model():
 
 
 AUTO_TOLERANCE = 0.01
+
+
+def is_auto(model) -> bool:
+    """Whether a fit's ``model`` argument asks for ``Model.auto`` (``"auto"`` or None, not a Model or other name)."""
+    return isinstance(model, (str, type(None))) and model in (None, "auto")
 
 
 def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths_nm=(400.0, 550.0, 700.0)):
