@@ -196,15 +196,19 @@ def _f(x, fmt=".3f"):
     return "-" if x is None else format(x, fmt)
 
 
+def _variant_row(r: dict) -> str:
+    """One fit variant as a table row: variant, status, alpha, AOD440, g, v, reduced chi2."""
+    return (f"| {r['variant']} | {r['status'][:24]} | {_f(r['alpha'])} ± {_f(r['alpha_std'])} | "
+            f"{_f(r['aod440'])} ± {_f(r['aod440_std'])} | {_f(r['g'])} | {_f(r['v'])} | "
+            f"{_f(r['reduced_chi2'], '.1f')} |")
+
+
 def markdown(res: dict) -> str:
     L = ["# Real-data fits", "", f"Command: `{res['command']}`; {res['date']}; total {res['wall_s']:.0f} s (CPU).", ""]
     if res.get("ablation"):
         L += ["## Ablation: Haifa 2017-09-05T05:46:19Z (AERONET alpha 1.028, tau440 0.336, ssa440 0.888)", "",
               "| variant | status | alpha | AOD440 | g | v | red. chi2 | s |", "|---|---|---|---|---|---|---|---|"]
-        for r in res["ablation"]:
-            L.append(f"| {r['variant']} | {r['status'][:24]} | {_f(r['alpha'])} ± {_f(r['alpha_std'])} | "
-                     f"{_f(r['aod440'])} ± {_f(r['aod440_std'])} | {_f(r['g'])} | {_f(r['v'])} | "
-                     f"{_f(r['reduced_chi2'], '.1f')} | {r['wall_s']} |")
+        L += [_variant_row(r) + f" {r['wall_s']} |" for r in res["ablation"]]
         L.append("")
     rows = res.get("aeronet") or []
     if rows:
@@ -246,10 +250,7 @@ def markdown(res: dict) -> str:
     if res.get("kider"):
         L += ["## Kider 2013-05-27 11:45 (Egbert AERONET, 330 km: alpha ~0.9-1.1, tau440 ~0.12)", "",
               "| variant | status | alpha | AOD440 | g | v | red. chi2 |", "|---|---|---|---|---|---|---|"]
-        for r in res["kider"]:
-            L.append(f"| {r['variant']} | {r['status'][:24]} | {_f(r['alpha'])} ± {_f(r['alpha_std'])} | "
-                     f"{_f(r['aod440'])} ± {_f(r['aod440_std'])} | {_f(r['g'])} | {_f(r['v'])} | "
-                     f"{_f(r['reduced_chi2'], '.1f')} |")
+        L += [_variant_row(r) for r in res["kider"]]
         L.append("")
     return "\n".join(L)
 
