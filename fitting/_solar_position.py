@@ -1,17 +1,35 @@
-"""Sun position from time and place (NOAA solar-calculator algorithm).
+"""Sun position from time and place (NREL SPA, as implemented by pvlib).
 
-Accuracy about 0.01 deg for years 1800-2100 (the NOAA spreadsheet equations,
-after Meeus). Angles in degrees; azimuth clockwise from north (east 90);
-zenith from straight up. Refraction is off by default (the geometric sun,
-which is what scattering models want); ``refraction=True`` applies NOAA's
-approximate atmospheric refraction (apparent sun, higher by up to ~0.6 deg at
-the horizon).
+The angles come from :func:`pvlib.spa.solar_position` (Reda & Andreas 2004,
+the NREL Solar Position Algorithm, about 0.0003 deg for years -2000..6000),
+called with numpy arrays -- the same computation as
+``pvlib.solarposition.spa_python(..., how="numpy")`` without the pandas
+DataFrame around it. pvlib (which imports pandas) is imported lazily, the
+first time a position is asked for.
+
+Angles in degrees; azimuth clockwise from north (east 90); zenith from
+straight up.
+
+Zenith convention (unchanged from the former NOAA routine)
+----------------------------------------------------------
+* ``refraction=False`` (the default): the *true* (geometric, topocentric)
+  zenith, SPA's ``zenith`` -- what scattering models want, since the
+  refraction of the direct beam is not part of a plane-parallel single-
+  scattering model.
+* ``refraction=True``: the *apparent* zenith, SPA's ``apparent_zenith``
+  (lower by ~0.02 deg at 50 deg zenith, up to ~0.6 deg at the horizon), with
+  the SPA refraction formula at the station pressure of ``altitude_m``
+  (:func:`pvlib.atmosphere.alt2pres`) and 12 degC. AERONET's SZA column is
+  this apparent zenith.
+
+``altitude_m`` now enters (topocentric parallax, < 0.003 deg, and the
+pressure of the refraction term); the former NOAA routine ignored it.
 
 Example
 -------
 >>> z, a = solar_position("2013-05-27T15:45:00Z", 42.443449, -76.481962)
 >>> round(z, 1), round(a, 1)
-(26.6, 136.1)
+(26.7, 136.1)
 """
 
 from __future__ import annotations
@@ -22,6 +40,9 @@ from datetime import datetime, timezone
 from ._errors import InputError
 
 __all__ = ["solar_position", "day_of_year", "parse_time_utc"]
+
+_TEMPERATURE_C = 12.0        # SPA / pvlib default air temperature for the refraction term
+_SUNRISE_REFRACTION = 0.5667  # deg, SPA / pvlib default refraction at the horizon
 
 
 def parse_time_utc(time) -> datetime:
@@ -60,24 +81,14 @@ def day_of_year(time) -> int:
     return parse_time_utc(time).timetuple().tm_yday
 
 
-def _julian_day(dt: datetime) -> float:
-    # Unix epoch is JD 2440587.5
-    return dt.timestamp() / 86400.0 + 2440587.5
-
-
-def _refraction_deg(elevation_deg: float) -> float:
-    """NOAA approximate refraction correction (degrees) for a true elevation."""
-    e = elevation_deg
-    if e > 85.0:
-        return 0.0
-    te = math.tan(math.radians(e))
-    if e > 5.0:
-        r = 58.1 / te - 0.07 / te**3 + 0.000086 / te**5
-    elif e > -0.575:
-        r = 1735.0 + e * (-518.2 + e * (103.4 + e * (-12.79 + e * 0.711)))
-    else:
-        r = -20.772 / te
-    return r / 3600.0
+def _spa():
+    """pvlib's SPA module and its pressure-from-altitude helper (lazy: pvlib imports pandas)."""
+    try:
+        from pvlib import atmosphere, spa
+    except ImportError as exc:  # pragma: no cover - pvlib is a base dependency
+        raise InputError(f"the solar position needs pvlib, which does not import ({exc})",
+                         "pip install pvlib (a base dependency of atmos-jax)") from None
+    return spa, atmosphere
 
 
 def solar_position(time_utc, latitude_deg: float, longitude_deg: float,
@@ -90,11 +101,13 @@ def solar_position(time_utc, latitude_deg: float, longitude_deg: float,
         UTC instant (aware datetime, naive = UTC, or ISO-8601 with a zone).
     latitude_deg, longitude_deg : float
         Geodetic latitude (north positive) and longitude (east positive), deg.
+        Longitudes in (180, 360] are taken as west of Greenwich (``lon - 360``).
     altitude_m : float
-        Observer altitude, m. Accepted for completeness; its effect (parallax,
-        < 0.003 deg) is neglected.
+        Observer altitude above sea level, m (SPA's topocentric parallax, and
+        the pressure of the refraction term).
     refraction : bool
-        Apply the NOAA refraction approximation (apparent sun).
+        False: true (geometric) zenith. True: apparent zenith, with SPA's
+        refraction at the pressure of ``altitude_m`` and 12 degC.
 
     Returns
     -------
@@ -108,41 +121,31 @@ def solar_position(time_utc, latitude_deg: float, longitude_deg: float,
     (52.6, 220.7)
     """
     dt = parse_time_utc(time_utc)
-    lat = float(latitude_deg)
-    lon = float(longitude_deg)
+    try:
+        lat = float(latitude_deg)
+        lon = float(longitude_deg)
+        alt = float(altitude_m)
+    except (TypeError, ValueError):
+        raise InputError(f"latitude/longitude/altitude ({latitude_deg!r}, {longitude_deg!r}, {altitude_m!r}) "
+                         "are not numbers", "give degrees and metres as numbers") from None
     if not (-90.0 <= lat <= 90.0) or not math.isfinite(lat):
         raise InputError(f"latitude {latitude_deg} deg is outside [-90, 90]",
                          "give the latitude in degrees, north positive")
     if not (-180.0 <= lon <= 360.0) or not math.isfinite(lon):
         raise InputError(f"longitude {longitude_deg} deg is outside [-180, 360]",
                          "give the longitude in degrees, east positive")
-    rad, deg = math.radians, math.degrees
-    jc = (_julian_day(dt) - 2451545.0) / 36525.0
-    l0 = (280.46646 + jc * (36000.76983 + jc * 0.0003032)) % 360.0
-    m = 357.52911 + jc * (35999.05029 - 0.0001537 * jc)
-    e = 0.016708634 - jc * (0.000042037 + 0.0000001267 * jc)
-    c = (math.sin(rad(m)) * (1.914602 - jc * (0.004817 + 0.000014 * jc))
-         + math.sin(rad(2 * m)) * (0.019993 - 0.000101 * jc)
-         + math.sin(rad(3 * m)) * 0.000289)
-    true_long = l0 + c
-    omega = 125.04 - 1934.136 * jc
-    app_long = true_long - 0.00569 - 0.00478 * math.sin(rad(omega))
-    mean_obliq = 23.0 + (26.0 + (21.448 - jc * (46.815 + jc * (0.00059 - jc * 0.001813))) / 60.0) / 60.0
-    obliq = mean_obliq + 0.00256 * math.cos(rad(omega))
-    decl = math.asin(math.sin(rad(obliq)) * math.sin(rad(app_long)))
-    y = math.tan(rad(obliq / 2.0)) ** 2
-    l0r, mr = rad(l0), rad(m)
-    eot_min = 4.0 * deg(y * math.sin(2 * l0r) - 2 * e * math.sin(mr)
-                        + 4 * e * y * math.sin(mr) * math.cos(2 * l0r)
-                        - 0.5 * y * y * math.sin(4 * l0r) - 1.25 * e * e * math.sin(2 * mr))
-    minutes = dt.hour * 60.0 + dt.minute + (dt.second + dt.microsecond * 1e-6) / 60.0
-    tst = (minutes + eot_min + 4.0 * lon) % 1440.0
-    ha = rad(tst / 4.0 - 180.0)
-    phi = rad(lat)
-    cosz = math.sin(phi) * math.sin(decl) + math.cos(phi) * math.cos(decl) * math.cos(ha)
-    zen = deg(math.acos(max(-1.0, min(1.0, cosz))))
-    az = (deg(math.atan2(math.sin(ha), math.cos(ha) * math.sin(phi) - math.tan(decl) * math.cos(phi)))
-          + 180.0) % 360.0
-    if refraction:
-        zen -= _refraction_deg(90.0 - zen)
-    return float(zen), float(az)
+    if not math.isfinite(alt):
+        raise InputError(f"altitude {altitude_m} m is not finite", "give the altitude in metres above sea level")
+    if lon > 180.0:
+        lon -= 360.0
+    spa, atmosphere = _spa()
+    import numpy as np
+
+    unixtime = np.array([dt.timestamp()], dtype=float)
+    delta_t = float(np.asarray(spa.calculate_deltat(dt.year, dt.month)))
+    pressure_mbar = float(atmosphere.alt2pres(alt)) / 100.0
+    app_zenith, zenith, _, _, azimuth, _ = spa.solar_position_numpy(
+        unixtime, lat, lon, alt, pressure_mbar, _TEMPERATURE_C, delta_t, _SUNRISE_REFRACTION, 1)
+    zen = float(np.asarray(app_zenith if refraction else zenith).ravel()[0])
+    az = float(np.asarray(azimuth).ravel()[0]) % 360.0
+    return zen, az
