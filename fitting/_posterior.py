@@ -18,15 +18,26 @@ nothing. The summary reports median and 16/84 % quantiles, the mean
 acceptance fraction and the integrated autocorrelation time
 (``get_autocorr_time(tol=0)``), warning when the chain is shorter than 50 tau.
 
+Beside the HDF5 chain, every run also writes an ArviZ NetCDF file
+(``posterior.nc`` next to ``chain.h5``; see :func:`write_netcdf`): ArviZ's
+emcee converter, after the summary's burn-in (no thinning), one variable per
+free parameter named as the parameter and holding its *physical* value (the
+``transform`` of the summary; the solver coordinates stay in ``chain.h5``),
+walkers as ArviZ chains. ``arviz.from_netcdf("posterior.nc")`` then
+``arviz.summary`` / ``arviz.rhat`` / ``arviz.ess`` work on it.
+
 Example:
     >>> summary, sampler = run_emcee(log_prob, theta0, n_walkers=16, n_steps=500,
     ...                              chain_path="chain.h5")          # doctest: +SKIP
+    >>> summary["netcdf_file"]                                        # doctest: +SKIP
+    'posterior.nc'
 """
 
 from __future__ import annotations
 
 import os
 import pathlib
+import warnings
 
 import equinox as eqx
 import jax
@@ -35,7 +46,8 @@ import numpy as np
 
 from ._least_squares import FitArgs, residuals
 
-__all__ = ["log_probability", "batched_log_probability", "run_emcee", "summarize_chain", "MIN_TAU_MULTIPLE"]
+__all__ = ["log_probability", "batched_log_probability", "run_emcee", "summarize_chain", "write_netcdf",
+           "default_netcdf_path", "MIN_TAU_MULTIPLE"]
 
 MIN_TAU_MULTIPLE = 50
 
@@ -81,7 +93,7 @@ def _open_backend(chain_path, n_walkers: int, ndim: int, resume: bool):
 
 def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, ball_scale=1e-3,
               chain_path=None, resume: bool = True, seed: int = 0, progress: bool = True, discard: int | None = None,
-              transform=None, names=None):
+              transform=None, names=None, netcdf_path=None):
     """Run (or continue) an emcee ensemble and summarise it.
 
     Args:
@@ -96,10 +108,14 @@ def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, 
         progress: emcee's tqdm progress bar.
         discard: burn-in steps dropped from the summary (default: a quarter of the chain).
         transform: maps a (S, n) theta sample to physical values (S, n) for the summary.
-        names: parameter names for the summary.
+        names: parameter names for the summary (and the NetCDF variables).
+        netcdf_path: where to write the ArviZ NetCDF posterior. None (default): beside
+            ``chain_path`` (:func:`default_netcdf_path`, ``posterior.nc`` for ``chain.h5``), nothing
+            when the chain is in memory; False: never; a path: there.
 
     Returns:
-        (summary dict, emcee.EnsembleSampler).
+        (summary dict, emcee.EnsembleSampler). The summary's ``netcdf_file`` is the NetCDF
+        file's name (None when none was written).
     """
     import emcee
 
@@ -110,7 +126,7 @@ def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, 
     backend, resumed = _open_backend(chain_path, n_walkers, ndim, resume)
     rng = np.random.default_rng(seed)
     sampler = emcee.EnsembleSampler(n_walkers, ndim, log_prob_fn, vectorize=True, backend=backend)
-    sampler._random = np.random.mtrand.RandomState(seed)  # reproducible moves
+    sampler.random_state = np.random.RandomState(seed).get_state()  # reproducible moves
     if resumed:
         start = None
     else:
@@ -119,7 +135,69 @@ def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, 
     summary = summarize_chain(sampler, discard=discard, transform=transform, names=names)
     summary["resumed"] = resumed
     summary["chain_file"] = os.path.basename(str(chain_path)) if chain_path is not None else None
+    if netcdf_path is None:
+        netcdf_path = default_netcdf_path(chain_path) if chain_path is not None else False
+    summary["netcdf_file"] = None
+    if netcdf_path is not False:
+        written = write_netcdf(sampler, netcdf_path, names=summary["parameters"].keys(),
+                               discard=summary["discard"], transform=transform,
+                               attrs={"chain_file": summary["chain_file"] or ""})
+        summary["netcdf_file"] = written.name
     return summary, sampler
+
+
+def default_netcdf_path(chain_path) -> pathlib.Path:
+    """The NetCDF posterior beside an HDF5 chain: ``posterior.nc`` for ``chain.h5``, else ``<stem>_posterior.nc``.
+
+    >>> default_netcdf_path("out/chain.h5").as_posix(), default_netcdf_path("out/c.h5").as_posix()
+    ('out/posterior.nc', 'out/c_posterior.nc')
+    """
+    p = pathlib.Path(chain_path)
+    return p.with_name("posterior.nc" if p.stem == "chain" else f"{p.stem}_posterior.nc")
+
+
+def write_netcdf(sampler, path, *, names=None, discard: int = 0, thin: int = 1, transform=None,
+                 attrs=None) -> pathlib.Path:
+    """Write an emcee sampler's chain as an ArviZ NetCDF file (h5netcdf engine); return the path.
+
+    ``arviz.from_emcee`` converts the sampler (``posterior``: one variable per name, dims
+    ``(chain, draw)`` with the walkers as chains; ``sample_stats``: ``lp``); the first ``discard``
+    steps are dropped and every ``thin``-th step kept (``draw`` keeps the step index). With
+    ``transform`` ((S, n) theta -> (S, n) values, as for :func:`summarize_chain`) the posterior
+    variables hold the transformed (physical) values. ``attrs`` go to the posterior group's
+    attributes, with ``burn_in``, ``thin`` and ``parameter_space``. Works with ArviZ 0.x
+    (InferenceData) and 1.x (xarray DataTree).
+    """
+    with warnings.catch_warnings():   # ArviZ 0.x announces its 1.x refactor on import
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz as az
+
+    ndim = sampler.ndim
+    names = [str(n) for n in names] if names is not None else [f"theta{i}" for i in range(ndim)]
+    if len(names) != ndim:
+        raise ValueError(f"{len(names)} names for {ndim} parameters")
+    discard, thin = int(discard), max(int(thin), 1)
+    data = az.from_emcee(sampler, var_names=names)
+    data = data.isel(draw=slice(discard, None, thin))
+    post = data["posterior"]
+    if transform is not None:
+        chain = sampler.get_chain(discard=discard, thin=thin)          # (S, W, n)
+        s, w, n = chain.shape
+        vals = np.asarray(transform(chain.reshape(s * w, n)), dtype=np.float64).reshape(s, w, n)
+        for i, name in enumerate(names):
+            da = post[name]
+            by_dim = {"draw": 0, "chain": 1}
+            arr = np.transpose(vals[:, :, i], [by_dim[d] for d in da.dims])
+            post[name] = da.copy(data=arr)
+    post.attrs.update({"burn_in": discard, "thin": thin,
+                       "parameter_space": "physical values" if transform is not None else "sampler coordinates",
+                       **(attrs or {})})
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.exists():
+        path.unlink()
+    data.to_netcdf(str(path), engine="h5netcdf")
+    return path
 
 
 def summarize_chain(sampler, *, discard: int | None = None, transform=None, names=None) -> dict:

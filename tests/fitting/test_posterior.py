@@ -1,4 +1,5 @@
-"""emcee sampling: a known Gaussian posterior, HDF5 resume, and a fit's posterior summary."""
+"""emcee sampling: a known Gaussian posterior, HDF5 resume, the ArviZ NetCDF export, seeding, and a fit's posterior
+summary."""
 
 import jax
 import jax.numpy as jnp
@@ -61,3 +62,71 @@ def test_fit_posterior_summary_matches_least_squares(tmp_path):
     assert v["median"] == pytest.approx(res.diagnostics.values["v"], abs=3 * res.diagnostics.std["v"])
     assert 0.3 < (v["q84"] - v["q16"]) / (2 * res.diagnostics.std["v"]) < 3.0
     assert res.to_dict()["posterior"]["chain_file"] == "c.h5"
+    assert post["netcdf_file"] == "c_posterior.nc"
+    _, data = _read_posterior(tmp_path / "c_posterior.nc")
+    assert list(data["posterior"].data_vars) == list(res.args.free.names)
+
+
+def _read_posterior(path):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz as az
+    return az, az.from_netcdf(str(path))
+
+
+def test_arviz_netcdf_beside_chain_reads_back_and_summarizes(tmp_path):
+    chain = tmp_path / "chain.h5"
+    summary, sampler = run_emcee(gaussian_log_prob, MEAN, n_walkers=8, n_steps=120, ball_scale=0.1,
+                                 chain_path=chain, seed=3, progress=False, names=["a", "b"], discard=20)
+    assert summary["netcdf_file"] == "posterior.nc"
+    az, data = _read_posterior(tmp_path / "posterior.nc")
+    post = data["posterior"]
+    assert set(post.data_vars) == {"a", "b"}
+    assert dict(post.sizes) == {"chain": 8, "draw": 100}
+    assert int(post["draw"][0]) == 20 and post.attrs["burn_in"] == 20
+    flat = sampler.get_chain(discard=20, flat=True)                      # (draw * walker, n)
+    for i, n in enumerate(["a", "b"]):
+        np.testing.assert_allclose(np.sort(post[n].values.ravel()), np.sort(flat[:, i]), rtol=0, atol=0)
+    table = az.summary(data)
+    assert list(table.index) == ["a", "b"]
+    for i, n in enumerate(["a", "b"]):
+        assert table.loc[n, "mean"] == pytest.approx(flat[:, i].mean(), abs=2e-3)   # the table rounds
+        assert table.loc[n, "sd"] == pytest.approx(flat[:, i].std(), rel=0.02, abs=2e-3)
+        assert table.loc[n, "mean"] == pytest.approx(summary["parameters"][n]["mean"], abs=2e-3)
+    rhat = az.rhat(data)
+    ess = az.ess(data)
+    for n in ["a", "b"]:
+        assert np.isfinite(float(rhat[n])) and float(rhat[n]) > 0.9
+        assert np.isfinite(float(ess[n])) and float(ess[n]) > 1
+
+
+def test_netcdf_holds_transformed_values_and_can_be_moved_or_skipped(tmp_path):
+    def to_values(thetas):
+        return np.exp(np.asarray(thetas))
+
+    nc = tmp_path / "sub" / "post.nc"
+    summary, sampler = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=40, ball_scale=0.1,
+                                 chain_path=tmp_path / "c.h5", seed=1, progress=False, names=["a", "b"],
+                                 transform=to_values, netcdf_path=nc)
+    assert summary["netcdf_file"] == "post.nc" and not (tmp_path / "c_posterior.nc").exists()
+    _, data = _read_posterior(nc)
+    post = data["posterior"]
+    assert post.attrs["parameter_space"] == "physical values" and post.attrs["burn_in"] == summary["discard"] == 10
+    raw = sampler.get_chain(discard=10)                                   # (draw, walker, n)
+    np.testing.assert_allclose(post["b"].transpose("draw", "chain").values, np.exp(raw[:, :, 1]))
+    assert post["a"].values.mean() == pytest.approx(summary["parameters"]["a"]["mean"], rel=1e-12)
+    s2, _ = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=10, ball_scale=0.1, chain_path=tmp_path / "d.h5",
+                      progress=False, netcdf_path=False)
+    assert s2["netcdf_file"] is None and not (tmp_path / "d_posterior.nc").exists()
+    s3, _ = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=10, ball_scale=0.1, progress=False)
+    assert s3["netcdf_file"] is None                                     # in memory: nothing written
+
+
+def test_seed_makes_moves_reproducible():
+    a = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=30, ball_scale=0.1, seed=5, progress=False)[1]
+    b = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=30, ball_scale=0.1, seed=5, progress=False)[1]
+    c = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=30, ball_scale=0.1, seed=6, progress=False)[1]
+    np.testing.assert_array_equal(a.get_chain(), b.get_chain())
+    assert not np.array_equal(a.get_chain(), c.get_chain())
