@@ -1,4 +1,14 @@
-"""Test configuration: float64 for fitting and gradient checks (never on library import)."""
+"""Test configuration: float64 for fitting and gradient checks (never on library import), and
+derandomized hypothesis.
+
+* float64: the fitting package refuses float32 (``require_float64``) and the gradient checks need it,
+  so the whole suite runs with ``jax_enable_x64``. The default user path (float32) is tested in a
+  fresh interpreter by ``tests/atmos_jax/test_float32_path.py``.
+* hypothesis: the ``atmos-ci`` profile (loaded by default; ``HYPOTHESIS_PROFILE=dev`` for random
+  exploration) is derandomized -- the same examples on every run and machine, so a failure is
+  reproducible and a pass means the same thing everywhere -- with no example database and no
+  deadline (JIT compilation makes first calls slow).
+"""
 
 import os
 import pathlib
@@ -8,6 +18,11 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("atmos-ci", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("dev", derandomize=False, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "atmos-ci"))
 
 SHARED = pathlib.Path(os.environ.get("ATMOS_SHARED", pathlib.Path(__file__).resolve().parents[2] / "shared"))
 

@@ -9,7 +9,7 @@ import pytest
 from fitting._errors import InputError
 from fitting._io_kider import kider_to_csv, read_kider_scan
 
-py7zr = pytest.importorskip("py7zr")  # an optional ("data" extra) dependency: its absence is a skip, not a bug
+import py7zr  # the "data" extra for users, and in the "test" extra: a test install without it fails here
 
 STAMP = "2013-05-27___11.45.00"
 # (index, file-name azimuth (counter-clockwise), elevation)

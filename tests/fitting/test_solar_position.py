@@ -44,7 +44,7 @@ def test_matches_former_noaa_within_0p01_deg(case):
 
 @pytest.mark.parametrize("case", NOAA, ids=[c[0][0] for c in NOAA])
 def test_matches_pvlib_spa_python(case):
-    pd = pytest.importorskip("pandas")
+    import pandas as pd   # pvlib's own dependency: a missing one must fail, not skip
     import pvlib
 
     (t, lat, lon, alt), _ = case
