@@ -52,8 +52,7 @@ import sys
 
 import numpy as np
 
-from fitting._errors import InputError
-from fitting._solar_position import solar_position
+from fitting import InputError, solar_position
 
 DEFAULT_SRC = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "external" / "technion-allsky-image"
 P_ENU_TO_NWU = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

@@ -13,8 +13,7 @@ from north, elevations to zenith angles; times are local EDT (UTC-4).
 import argparse
 import sys
 
-from fitting._errors import InputError
-from fitting._io_kider import DEFAULT_WAVELENGTHS_NM, kider_to_csv
+from fitting import DEFAULT_WAVELENGTHS_NM, InputError, kider_to_csv
 
 
 def main(argv=None) -> int:

@@ -24,7 +24,7 @@ def physical_samples(fit_dir: pathlib.Path, discard=None, flat=True):
     import jax.numpy as jnp
     import numpy as np
 
-    from fitting._parameters import FreeParameters
+    from fitting import FreeParameters
 
     res = json.loads((fit_dir / "result.json").read_text())
     fp = FreeParameters.from_names(res["free"])
@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=pathlib.Path)
     ap.add_argument("--discard", type=int)
     a = ap.parse_args(argv)
-    from fitting._plots import plot_corner
+    from fitting import plot_corner
 
     samples, names = physical_samples(a.fit_dir, a.discard)
     print("wrote", plot_corner(samples, names, a.out or a.fit_dir / "corner.png"))

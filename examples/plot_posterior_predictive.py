@@ -36,8 +36,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     import atmos_jax as aj
-    from fitting import load_scene, read_sky_spectra_csv
-    from fitting._api import _day_of_year
+    from fitting import fractional_day_of_year, load_scene, read_sky_spectra_csv
 
     res = json.loads((a.fit_dir / "result.json").read_text())
     samples, names = physical_samples(a.fit_dir)
@@ -52,7 +51,7 @@ def main(argv=None) -> int:
     col = np.searchsorted(np.asarray(model.wavelengths_nm), sp.wavelength_nm)
     scale = 1.0
     if sc.radiance_units == "W m-2 sr-1 nm-1":
-        doy = _day_of_year(sc.time_utc)
+        doy = fractional_day_of_year(sc.time_utc)
         scale = aj.solar_irradiance_at(model.wavelengths_nm, res["observation"].get("bandwidth_nm", 10.0))[col]
         scale = scale * (aj.earth_sun_distance_factor(doy) if doy else 1.0)
     rng = np.random.default_rng(0)

@@ -19,7 +19,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from plot_corner import physical_samples
 
-    from fitting._plots import plot_traces
+    from fitting import plot_traces
 
     chain, names = physical_samples(a.fit_dir, discard=0, flat=False)
     print("wrote", plot_traces(chain, names, a.out or a.fit_dir / "traces.png"))

@@ -1,36 +1,55 @@
-"""fitting: invert atmos-jax sky models - estimate c, v, K, p_n, g from photos and spectra.
+"""fitting: invert atmos-jax sky models - estimate c, v, K, p_n, g, aerosol_ssa from photos and spectra.
 
-Readers (one-line :class:`InputError` on bad input), the fitting API and the
-result objects. float64 must be enabled by the caller
+The public face: readers (one-line :class:`InputError` on bad input), the fits,
+the result objects and the figures. The implementation lives in small private
+modules, one concept each; data flow one way: files -> observation ->
+residual -> solver -> result -> files. float64 must be enabled by the caller
 (``jax.config.update("jax_enable_x64", True)``; the ``atmos-fit`` CLI does it);
-this package never changes it on import.
+this package never changes it on import. Names load lazily (PEP 562), so
+``atmos-fit --help`` does not pay for jax.
 
 Example:
     >>> import jax; jax.config.update("jax_enable_x64", True)
     >>> import fitting
-    >>> res = fitting.fit_image("sky.exr", "scene.json")          # doctest: +SKIP
-    >>> print(res.summary())                                      # doctest: +SKIP
-    >>> fitting.sample_posterior(res, n_steps=500, chain_path="chain.h5")   # doctest: +SKIP
+    >>> res = fitting.fit_image("sky.exr", "scene.json")                        # doctest: +SKIP
+    >>> print(res.summary())                                                    # doctest: +SKIP
+    >>> res = fitting.sample_posterior(res, n_steps=500, chain_path="chain.h5")  # doctest: +SKIP
 """
 
-import importlib
+from __future__ import annotations
 
-# Public names -> defining private module. Imported lazily (PEP 562) so that
-# ``atmos-fit --help`` (the fitting.cli package) does not pay for jax.
-_EXPORTS = {
-    "fit_image": "_api", "fit_spectra": "_api", "fit_aeronet": "_api", "fit_observation": "_api",
-    "sample_posterior": "_api", "InputError": "_errors", "find_sequence": "_io_aeronet",
-    "load_aeronet_sequences": "_io_aeronet", "read_image": "_io_image", "read_mask": "_io_image",
-    "validate_image": "_io_image", "kider_to_csv": "_io_kider", "read_kider_scan": "_io_kider",
-    "read_direct_beam_csv": "_io_spectra", "read_sky_spectra_csv": "_io_spectra", "NoiseModel": "_observation",
-    "Observation": "_observation", "choose_model": "_observation", "BOUNDS": "_parameters",
-    "FreeParameters": "_parameters", "parse_free": "_parameters", "FitResult": "_result", "write_json": "_result",
-    "Scene": "_scene", "load_scene": "_scene", "solar_position": "_solar_position",
+import importlib
+from typing import TYPE_CHECKING
+
+# defining private module -> public names
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "_errors": ("InputError",),
+    "_files": ("file_sha256", "write_json"),
+    "_fit": ("fit_observation", "require_float64"),
+    "_fit_aeronet": ("fit_aeronet",),
+    "_fit_image": ("fit_image", "ImageInputs", "load_image_inputs"),
+    "_fit_spectra": ("fit_spectra",),
+    "_io_aeronet": ("find_sequence", "load_aeronet_sequences"),
+    "_io_image": ("image_shape", "read_image", "read_mask", "validate_image"),
+    "_io_kider": ("DEFAULT_WAVELENGTHS_NM", "kider_to_csv", "read_kider_scan"),
+    "_io_spectra": ("read_direct_beam_csv", "read_sky_spectra_csv"),
+    "_model_choice": ("auto_model", "model_from_name"),
+    "_observation": ("NoiseModel", "Observation"),
+    "_parameters": ("BOUNDS", "FreeParameters", "PARAMETER_ORDER", "aod_per_unit_c", "parse_free"),
+    "_plots": ("plot_corner", "plot_image_panels", "plot_observed_vs_fitted", "plot_traces"),
+    "_radiance_units": ("fractional_day_of_year",),
+    "_result": ("FitResult", "ImageFit", "Posterior"),
+    "_sampling": ("sample_posterior",),
+    "_scene": ("Scene", "load_scene"),
+    "_solar_position": ("day_of_year", "solar_position"),
+    "_ssa": ("apply_ssa",),
 }
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
 
 
 def __getattr__(name):
-    module = _EXPORTS.get(name)
+    module = _WHERE.get(name)
     if module is None:
         raise AttributeError(f"module 'fitting' has no attribute {name!r}")
     value = getattr(importlib.import_module(f".{module}", __name__), name)
@@ -39,13 +58,27 @@ def __getattr__(name):
 
 
 def __dir__():
-    return sorted(list(globals()) + list(_EXPORTS))
+    return sorted(list(globals()) + list(_WHERE))
 
 
-__all__ = [
-    "fit_image", "fit_spectra", "fit_aeronet", "fit_observation", "sample_posterior",
-    "FitResult", "write_json", "NoiseModel", "Observation", "choose_model", "FreeParameters", "parse_free", "BOUNDS",
-    "InputError", "load_scene", "Scene", "read_image", "read_mask", "validate_image", "read_sky_spectra_csv",
-    "read_direct_beam_csv", "load_aeronet_sequences", "find_sequence", "read_kider_scan", "kider_to_csv",
-    "solar_position",
-]
+if TYPE_CHECKING:  # static analysers and IDEs see the real imports
+    from ._errors import InputError  # noqa: F401
+    from ._files import file_sha256, write_json  # noqa: F401
+    from ._fit import fit_observation, require_float64  # noqa: F401
+    from ._fit_aeronet import fit_aeronet  # noqa: F401
+    from ._fit_image import ImageInputs, fit_image, load_image_inputs  # noqa: F401
+    from ._fit_spectra import fit_spectra  # noqa: F401
+    from ._io_aeronet import find_sequence, load_aeronet_sequences  # noqa: F401
+    from ._io_image import image_shape, read_image, read_mask, validate_image  # noqa: F401
+    from ._io_kider import DEFAULT_WAVELENGTHS_NM, kider_to_csv, read_kider_scan  # noqa: F401
+    from ._io_spectra import read_direct_beam_csv, read_sky_spectra_csv  # noqa: F401
+    from ._model_choice import auto_model, model_from_name  # noqa: F401
+    from ._observation import NoiseModel, Observation  # noqa: F401
+    from ._parameters import BOUNDS, PARAMETER_ORDER, FreeParameters, aod_per_unit_c, parse_free  # noqa: F401
+    from ._plots import plot_corner, plot_image_panels, plot_observed_vs_fitted, plot_traces  # noqa: F401
+    from ._radiance_units import fractional_day_of_year  # noqa: F401
+    from ._result import FitResult, ImageFit, Posterior  # noqa: F401
+    from ._sampling import sample_posterior  # noqa: F401
+    from ._scene import Scene, load_scene  # noqa: F401
+    from ._solar_position import day_of_year, solar_position  # noqa: F401
+    from ._ssa import apply_ssa  # noqa: F401

@@ -2,7 +2,7 @@
 
 Covariance: Gauss-Newton ``(J^T J)^-1`` of the whitened (robust-transformed,
 exposure-profiled) residuals, with J taken with respect to the physical
-parameters in well-scaled units (c in 1e-17). When the noise level is not
+parameters in well-scaled units (``c_scaled = c / C_UNIT``). When the noise level is not
 calibrated (photos, spectra without a sigma column) it is multiplied by the
 reduced chi-square ``2 cost / (M - n)``; ``covariance_scaled`` says which.
 Profiling the exposure in closed form makes J the variable-projection
@@ -32,10 +32,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._least_squares import FitArgs, predicted_radiance, robust_transform
-from ._parameters import C_UNIT, params_kwargs
+from ._least_squares import FitArgs, predicted_radiance, profiled_exposure, robust_transform
+from ._parameters import C_UNIT, coordinate_name
 
-__all__ = ["Diagnostics", "diagnose", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES"]
+__all__ = ["Diagnostics", "diagnose", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES",
+           "coordinate_words"]
 
 AOD_WAVELENGTHS_NM = (440, 550, 870)
 DERIVED_NAMES = ("angstrom_exponent", "angstrom_exponent_440_870", "aod_440", "aod_550", "aod_870",
@@ -50,7 +51,7 @@ class Diagnostics:
 
     values, std: {name: float} of the free parameters; covariance, correlation
     (n, n) of the physical parameters; coordinate_correlation (n, n) of the solver coordinates
-    (log AOD550 for c); singular_values of the weighted Jacobian w.r.t. those coordinates;
+    (``log_aod550`` for c); singular_values of the weighted Jacobian w.r.t. those coordinates;
     condition_number; reduced_chi2; dof; covariance_scaled (bool); exposure
     (per channel) and exposure_std; derived {name: (value, std)}; warnings;
     fitted (N, C) model values with the exposure applied (data units).
@@ -74,23 +75,24 @@ class Diagnostics:
     coordinate_correlation: np.ndarray | None = None
 
 
-def _full_values(values_free: jnp.ndarray, args: FitArgs) -> dict:
+def _full_values(scaled_free: jnp.ndarray, args: FitArgs) -> dict:
+    """Physical {name: value} of every parameter from the free ones' scaled vector (``c_scaled`` for c)."""
     vals = args.fixed_dict()
     for i, n in enumerate(args.free.names):
-        vals[n] = values_free[i] * (C_UNIT if n == "c" else 1.0)
+        vals[n] = scaled_free[i] * (C_UNIT if n == "c" else 1.0)
     return vals
 
 
-def coordinate_name(name: str) -> str:
-    """The solver coordinate of a parameter (``log AOD550`` stands for c)."""
-    return "log AOD(550) (i.e. c)" if name == "c" else name
+def coordinate_words(name: str) -> str:
+    """The solver coordinate of a parameter in words for warnings (``log AOD(550)`` stands for c)."""
+    return "log AOD(550) (i.e. c)" if coordinate_name(name) == "log_aod550" else name
 
 
 def derived_quantities(values: dict, base_params=None) -> jnp.ndarray:
-    """Vector of ``DERIVED_NAMES`` for physical {c, v, K, p_n, g, ssa} (others from ``base_params``)."""
+    """Vector of ``DERIVED_NAMES`` for physical {c, v, K, p_n, g, aerosol_ssa} (others from ``base_params``)."""
     import atmos_jax
 
-    p = (base_params or atmos_jax.Params()).replace(**params_kwargs(values))
+    p = (base_params or atmos_jax.Params()).replace(**values)
     aod = [atmos_jax.aerosol_optical_depth(p, w * 1e-9) for w in AOD_WAVELENGTHS_NM]  # extinction (1/ssa)
     alpha_photometer = jnp.log(aod[0] / aod[2]) / jnp.log(870.0 / 440.0)
     return jnp.stack([atmos_jax.angstrom_exponent(p), alpha_photometer, *aod, atmos_jax.turbidity(p),
@@ -105,10 +107,14 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
 
 
 def _linearize_impl(theta, args: FitArgs):
-    """Model values (N, C) and their derivatives (n, N, C) w.r.t. theta, in one forward pass."""
-    f = lambda t: predicted_radiance(t, args)  # noqa: E731
+    """Model values m (N, C) and the profiled exposure e (C,), with their derivatives (n, N, C) and (n, C)
+    w.r.t. theta, in one forward pass (the exposure is ``_least_squares.profiled_exposure``: one implementation)."""
+    def f(t):
+        m = predicted_radiance(t, args)
+        return m, profiled_exposure(m, args.obs)
+
     eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
-    return jax.vmap(lambda e: jax.jvp(f, (theta,), (e,)), out_axes=(None, 0))(eye)
+    return jax.vmap(lambda d: jax.jvp(f, (theta,), (d,)), out_axes=(None, 0))(eye)
 
 
 _linearize = eqx.filter_jit(_linearize_impl)
@@ -116,25 +122,16 @@ _robust_slope = eqx.filter_jit(lambda r, kind, k: jax.vmap(jax.grad(lambda x: ro
 
 
 def _residual_jacobians(theta, args: FitArgs):
-    """(r (M,), J_profiled (M, n), J_joint (M, n+1) with a log-exposure column or None, exposure (C,))."""
+    """(r (M,), J_profiled (M, n), J_joint (M, n+1) with a log-exposure column or None, exposure (C,), fitted)."""
     obs = args.obs
-    m, dm = (np.asarray(x) for x in _linearize(theta, args))
+    (m, e), (dm, de) = _linearize(theta, args)
+    m, e, dm, de = (np.asarray(x) for x in (m, e, dm, de))
     y, sig, wt = (np.asarray(x) for x in (obs.observed, obs.sigma, obs.weight))
-    w = wt / sig ** 2
     n = dm.shape[0]
-    if obs.exposure == "fixed":
-        e, de = np.ones(m.shape[1]), np.zeros((n, m.shape[1]))
-    else:
-        axis = None if obs.exposure == "global" else 0
-        s = np.maximum(np.sum(w * m * m, axis=axis), 1e-300)
-        e = np.sum(w * y * m, axis=axis) / s
-        de = np.stack([(np.sum(w * y * dm[k], axis=axis) - 2 * e * np.sum(w * m * dm[k], axis=axis)) / s
-                       for k in range(n)])
-        e = np.broadcast_to(e, (m.shape[1],)).copy()
-        de = np.broadcast_to(de.reshape(n, -1), (n, m.shape[1])).copy()
     a = np.sqrt(wt) / sig
     r = (a * (y - e[None, :] * m)).reshape(-1)
     jac = np.stack([(-a * (de[k][None, :] * m + e[None, :] * dm[k])).reshape(-1) for k in range(n)], axis=1)
+    jac = jac.reshape(r.size, n)
     joint = None
     if obs.exposure == "global":
         cols = [(-a * e[None, :] * dm[k]).reshape(-1) for k in range(n)] + [(-a * e[None, :] * m).reshape(-1)]
@@ -143,7 +140,7 @@ def _residual_jacobians(theta, args: FitArgs):
         slope = np.asarray(_robust_slope(jnp.asarray(r), obs.robust, obs.robust_scale))
         jac = jac * slope[:, None]
         joint = None if joint is None else joint * slope[:, None]
-    return r, jac, joint, e, e[None, :] * m
+    return r, jac, joint, e.copy(), e[None, :] * m
 
 
 def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = False,
@@ -155,9 +152,9 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     n = len(names)
     fixed = args.fixed_dict()
     _, j_theta, joint, exposure, fitted = _residual_jacobians(theta, args)
-    dvals = np.asarray(jax.jacfwd(lambda t: free.value_vector(t, fixed))(theta))  # d(value)/d(theta)
-    vals_scaled = np.asarray(free.value_vector(theta, fixed))
-    # the solver's box coordinates u (log AOD550 for c, the value itself otherwise): well conditioned
+    dvals = np.asarray(jax.jacfwd(lambda t: free.scaled_values(t, fixed))(theta))  # d(scaled value)/d(theta)
+    vals_scaled = np.asarray(free.scaled_values(theta, fixed))  # c as c_scaled
+    # the solver's box coordinates u (log_aod550 for c, the value itself otherwise): well conditioned
     sig = 1.0 / (1.0 + np.exp(-np.asarray(theta)))
     du_dtheta = (np.asarray(free.upper) - np.asarray(free.lower)) * sig * (1.0 - sig)
     j_u = j_theta / np.where(du_dtheta > 0, du_dtheta, 1e-300)[None, :]
@@ -170,7 +167,7 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
     cov_u = np.linalg.pinv(j_u.T @ j_u) * scale2
     cov_theta = np.linalg.pinv(j_theta.T @ j_theta) * scale2
-    cov_scaled = dvals @ cov_theta @ dvals.T  # physical, c in 1e-17
+    cov_scaled = dvals @ cov_theta @ dvals.T  # physical, c as c_scaled
     unit = np.array([C_UNIT if nm == "c" else 1.0 for nm in names])
     cov = cov_scaled * np.outer(unit, unit)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -199,12 +196,12 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     if "p_n" in names and args.obs.exposure != "fixed":
         warnings.append("p_n is free but the photo is uncalibrated: p_n scales the Rayleigh brightness, which "
                         "the fitted exposure absorbs, so p_n is (nearly) degenerate with the exposure")
-    if "ssa" in names and args.obs.exposure != "fixed":
+    if "aerosol_ssa" in names and args.obs.exposure != "fixed":
         warnings.append("ssa is free but the data are uncalibrated: absorption dims the whole sky, which the "
                         "fitted exposure absorbs, so ssa is (nearly) degenerate with the exposure; fix ssa "
                         "(--ssa VALUE) unless the data are absolute")
-    if "ssa" in names and "c" in names:
-        i, k = names.index("c"), names.index("ssa")
+    if "aerosol_ssa" in names and "c" in names:
+        i, k = names.index("c"), names.index("aerosol_ssa")
         warnings.append(f"ssa and the AOD are both free: sky radiance constrains mainly ssa x AOD, so they are "
                         f"weakly separated (correlation of log AOD(550) and ssa {corr_u[i, k]:+.3f}; extinction "
                         f"AOD(440) {derived['aod_440'][0]:.3f} +- {derived['aod_440'][1]:.3f}, scattering AOD(440) "
@@ -219,7 +216,7 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
                         f"barely constrain a combination dominated by {weak}")
     for i, k in itertools.combinations(range(n), 2):
         if abs(corr_u[i, k]) > CORRELATION_LIMIT:
-            a, b = (coordinate_name(x) for x in (names[i], names[k]))
+            a, b = (coordinate_words(x) for x in (names[i], names[k]))
             warnings.append(f"{a} and {b} are strongly correlated ({corr_u[i, k]:+.3f}): the data "
                             "cannot separate them well")
     if sigma_calibrated and chi2_red > 4.0:

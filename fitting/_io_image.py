@@ -14,15 +14,15 @@ Example
 
 from __future__ import annotations
 
-import hashlib
 import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._errors import InputError
+from ._files import file_sha256
 
-__all__ = ["SkyImage", "read_image", "read_mask", "validate_image", "SUPPORTED_EXTENSIONS", "file_sha256"]
+__all__ = ["SkyImage", "read_image", "read_mask", "validate_image", "SUPPORTED_EXTENSIONS", "image_shape"]
 
 SUPPORTED_EXTENSIONS = (".exr", ".hdr", ".tif", ".tiff", ".png", ".jpg", ".jpeg", ".pfm")
 _INT_MAX = {"uint8": 255, "uint16": 65535}
@@ -69,18 +69,6 @@ class SkyImage:
     def shape(self) -> tuple[int, int]:
         """(height, width) in pixels."""
         return self.pixels.shape[:2]
-
-
-def file_sha256(path) -> str:
-    """Hex SHA-256 of a file's bytes (InputError if unreadable)."""
-    h = hashlib.sha256()
-    try:
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-    except OSError as e:
-        raise InputError(f"cannot read {path}: {e.strerror or e}", "check the path and permissions") from None
-    return h.hexdigest()
 
 
 def _check_path(path, what: str) -> pathlib.Path:
@@ -206,6 +194,23 @@ def read_image(path, encoding: str | None = None, saturation_level: float | None
     return SkyImage(pixels=values, saturated=saturated, nonfinite=nonfinite, bit_depth=bit_depth,
                     is_float=is_float, format=fmt, encoding=enc, path=p, sha256=file_sha256(p),
                     attributes=_attributes(spec))
+
+
+def image_shape(path) -> tuple[int, int]:
+    """(height, width) of an image file from its header only (no pixels decoded); InputError like ``read_image``."""
+    import OpenImageIO as oiio
+
+    p = _check_path(path, "image")
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        msg = " ".join(oiio.geterror().split()) or "unknown error"
+        raise InputError(f"cannot read image {p.name}: {msg}",
+                         "check that the file is a complete, valid image (re-export it)")
+    try:
+        spec = inp.spec()
+        return int(spec.height), int(spec.width)
+    finally:
+        inp.close()
 
 
 def read_mask(path, shape) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError
-from ._io_image import file_sha256
+from ._files import atomic_path, file_sha256
 
 __all__ = ["SkySpectra", "DirectBeam", "read_sky_spectra_csv", "write_sky_spectra_csv",
            "read_direct_beam_csv", "write_direct_beam_csv", "read_toa_spectrum_csv"]
@@ -213,7 +213,7 @@ def _write_columns(path, names: list, arrays: list, sigma=None) -> pathlib.Path:
     if sigma is not None:
         names, arrays = names + ["sigma"], arrays + [sigma]
     try:
-        with open(p, "w", newline="", encoding="utf-8") as f:
+        with atomic_path(p, ".csv") as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
             f.write(",".join(names) + "\n")
             for row in zip(*(np.asarray(a) for a in arrays)):
                 f.write(",".join(_fmt(v) for v in row) + "\n")

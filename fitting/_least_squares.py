@@ -14,8 +14,10 @@ beyond) and Cauchy (``rho = k^2/2 log(1 + r^2/k^2)``), k = ``robust_scale``.
 
 Solvers: ``lm`` (``optx.LevenbergMarquardt``, default), ``dogleg``,
 ``gauss-newton``, ``bfgs`` (``optx.minimise`` on ``0.5 sum r^2``). Every
-solve runs with ``throw=False``; ``sol.result`` is mapped to words by
-:func:`result_message`.
+solve runs with ``throw=False``; the outcome is kept as the ``optx.RESULTS``
+member itself (``LSQSolution.result``); :func:`result_message` only turns it into
+the words of ``result.json`` (``"converged"``, else ``"failed: "`` + optimistix's own
+message, first sentence).
 
 Example:
     >>> sol = solve(args, theta0, solver="lm")                  # doctest: +SKIP
@@ -36,10 +38,11 @@ from jaxtyping import Array, Float, Int
 
 from ._errors import InputError
 from ._observation import Observation
-from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, params_kwargs
+from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonical_values
 
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
-           "result_message", "LSQSolution", "make_args"]
+           "result_message", "LSQSolution", "make_args", "params_from_theta", "whitened_residuals",
+           "robust_transform"]
 
 SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
 #: Rows per chunk of the forward model inside residuals.
@@ -51,22 +54,22 @@ class FitArgs(eqx.Module):
 
     Attributes:
         obs: the :class:`~fitting._observation.Observation` (arrays).
-        fixed: (6,) values of c, v, K, p_n, g, ssa used where not free (c in physical units).
+        fixed: (6,) values of ``PARAMETER_ORDER`` (c, v, K, p_n, g, aerosol_ssa) used where not free
+            (c physical).
         suns: (U, 3) the distinct sun directions of the rows; sun_index: (N,) which one each row has.
         free: :class:`~fitting._parameters.FreeParameters` (static).
         model: ``atmos_jax.Model`` (static).
     """
 
     obs: Observation
-    fixed: Float[Array, "5"]
+    fixed: Float[Array, "6"]
     suns: Float[Array, "U 3"]
     sun_index: Int[Array, " N"]
     free: FreeParameters = eqx.field(static=True)
-    model: object = eqx.field(static=True)
-
+    model: object = eqx.field(static=True)  # atmos_jax.Model
 
     def fixed_dict(self) -> dict:
-        """{name: fixed value} of c, v, K, p_n, g, ssa (traced arrays inside jit)."""
+        """{name: fixed value} of ``PARAMETER_ORDER`` (traced arrays inside jit)."""
         return {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
 
 
@@ -78,6 +81,7 @@ def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> Fit
     6x cheaper and within the quadrature error of the exact ones.
     """
     model = model.replace(differentiate_nodes=False)
+    fixed = canonical_values(fixed)
     vec = jnp.asarray([float(fixed.get(n, DEFAULT_FIXED[n])) for n in PARAMETER_ORDER], jnp.result_type(float))
     suns, index = np.unique(np.asarray(obs.sun_dirs), axis=0, return_inverse=True)
     return FitArgs(obs=obs, fixed=vec, suns=jnp.asarray(suns, vec.dtype), sun_index=jnp.asarray(index.reshape(-1)),
@@ -90,7 +94,7 @@ def params_from_theta(theta: Float[Array, " n"], args: FitArgs):
 
     vals = args.fixed_dict()
     vals.update(args.free.values(theta, vals))
-    return atmos_jax.Params(**params_kwargs(vals))
+    return atmos_jax.Params(**vals)
 
 
 def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, "N C"]:
@@ -174,29 +178,17 @@ def _half_sum_of_squares(theta, args):
 
 # ----------------------------------------------------------------------------- solving
 
-_RESULT_WORDS = [
-    ("successful", "converged"),
-    ("nonlinear_max_steps_reached", "stopped: the maximum number of steps was reached before convergence"),
-    ("max_steps_reached", "stopped: the maximum number of steps was reached before convergence"),
-    ("nonlinear_divergence", "failed: the iteration diverged"),
-    ("singular", "failed: a singular linear system was met (parameters not identifiable?)"),
-    ("breakdown", "failed: the linear solver broke down"),
-    ("stagnation", "failed: the linear solver stagnated"),
-    ("conlim", "failed: the linear system is too ill-conditioned"),
-    ("nonfinite", "failed: the residuals became non-finite (NaN/inf)"),
-    ("nonfinite_input", "failed: non-finite input"),
-]
-
-
 def result_message(result) -> str:
-    """Plain words for an ``optx.RESULTS`` member (``"converged"`` when successful)."""
+    """The words of ``result.json`` for an ``optx.RESULTS`` member.
+
+    ``"converged"`` when ``result == optx.RESULTS.successful``; otherwise ``"failed: "``
+    and the first sentence of optimistix's own message (``optx.RESULTS[result]``).
+    """
     if result == optx.RESULTS.successful:
         return "converged"
-    for name, words in _RESULT_WORDS:
-        member = getattr(optx.RESULTS, name, None)
-        if member is not None and result == member:
-            return words
-    return "failed: the solver reported an unknown error"
+    text = " ".join(optx.RESULTS[result].split())
+    first = text.split(". ")[0].rstrip(".")
+    return f"failed: {first[:1].lower()}{first[1:]}" if first else "failed: the solver reported an error"
 
 
 def _make_solver(name: str, rtol: float, atol: float):
@@ -224,17 +216,26 @@ def _solve_impl(theta0, args, solver, max_steps):
 _solve = eqx.filter_jit(_solve_impl)
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class LSQSolution:
-    """theta (n,), status (words), success (bool), n_steps, cost (0.5 sum r^2), starts tried."""
+    """theta (n,), result (``optx.RESULTS`` member; None when no start had a finite cost), n_steps,
+    cost (0.5 sum r^2), starts tried and their costs."""
 
     theta: np.ndarray
-    status: str
-    success: bool
+    result: object
     n_steps: int
     cost: float
     n_starts: int = 1
-    start_costs: list = dataclasses.field(default_factory=list)
+    start_costs: tuple = ()
+
+    @property
+    def success(self) -> bool:
+        return self.result is not None and bool(self.result == optx.RESULTS.successful)
+
+    @property
+    def status(self) -> str:
+        """Words for ``result.json`` (see :func:`result_message`)."""
+        return "failed: the cost is not finite at any start" if self.result is None else result_message(self.result)
 
 
 def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rtol: float = 1e-8,
@@ -256,7 +257,5 @@ def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rt
         if np.isfinite(cost) and (best is None or cost < best[3]):
             best = (np.asarray(value), result, int(steps), cost)
     if best is None:
-        return LSQSolution(np.asarray(candidates[0]), "failed: the cost is not finite at any start", False,
-                           total_steps, float("nan"), len(candidates), costs)
-    status = result_message(best[1])
-    return LSQSolution(best[0], status, status == "converged", total_steps, best[3], len(candidates), costs)
+        return LSQSolution(np.asarray(candidates[0]), None, total_steps, float("nan"), len(candidates), tuple(costs))
+    return LSQSolution(best[0], best[1], total_steps, best[3], len(candidates), tuple(costs))

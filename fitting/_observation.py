@@ -24,9 +24,6 @@ by ``C`` channels (colours, or wavelengths), with
   (``"poisson-gaussian"``). Unless ``sigma_calibrated``, covariances are scaled
   by the reduced chi-square (see :mod:`fitting._diagnostics`).
 
-``choose_model`` is the single place that maps ``--model auto|fast|accurate|JSON``
-to an :class:`atmos_jax.Model`.
-
 Example:
     >>> obs, info = observation_from_points(view_dirs, sun_dirs, values)   # doctest: +SKIP
 """
@@ -34,7 +31,6 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -43,7 +39,7 @@ from jaxtyping import Array, Float
 
 from ._errors import InputError
 
-__all__ = ["Observation", "ObservationInfo", "NoiseModel", "choose_model", "EXPOSURE_MODES",
+__all__ = ["Observation", "ObservationInfo", "NoiseModel", "EXPOSURE_MODES",
            "ROBUST_LOSSES", "image_observation", "spectra_observation", "pad_rows"]
 
 EXPOSURE_MODES = ("fixed", "global", "per-channel")
@@ -136,58 +132,6 @@ class NoiseModel:
 
     def describe(self) -> dict:
         return dataclasses.asdict(self)
-
-
-def choose_model(name: str = "auto", scene_info: dict | None = None):
-    """The forward-model configuration for ``--model`` (the one place to swap in ``Model.auto``).
-
-    Args:
-        name: ``"auto"`` (``atmos_jax.Model.auto(...)`` when it exists, else
-            ``Model(nodes=8)``, spherical), ``"fast"`` (6 nodes, 8 colour bands),
-            ``"accurate"`` (16 nodes, 24 bands, nested sun-path quadrature), or
-            a JSON object of ``Model`` fields (text or a ``.json`` file name).
-        scene_info: hints (``{"kind": "image"|"spectra", "sun_zenith_deg": ..}``).
-
-    Returns:
-        ``atmos_jax.Model`` (the spectral fields are set later from the data).
-
-    Example:
-        >>> choose_model("fast").nodes
-        6
-    """
-    import atmos_jax
-
-    if name in (None, "auto"):
-        auto = getattr(atmos_jax.Model, "auto", None)
-        if callable(auto):
-            try:
-                return auto(**(scene_info or {}))
-            except TypeError:
-                pass
-        return atmos_jax.Model(nodes=8)
-    if name == "fast":
-        return atmos_jax.Model(nodes=6, n_bands=8)
-    if name == "accurate":
-        return atmos_jax.Model(nodes=16, n_bands=24, sun_path="quadrature")
-    text = str(name)
-    try:
-        if text.strip().startswith("{"):
-            fields = json.loads(text)
-        else:
-            with open(text, encoding="utf-8") as f:
-                fields = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise InputError(f"--model {text[:60]!r} is neither auto/fast/accurate nor readable JSON ({e})",
-                         'give auto, fast, accurate, or a JSON object such as \'{"nodes": 12}\'') from None
-    if not isinstance(fields, dict):
-        raise InputError("--model JSON must be an object of Model fields", 'e.g. \'{"nodes": 12}\'')
-    if "wavelengths_nm" in fields and fields["wavelengths_nm"] is not None:
-        fields["wavelengths_nm"] = tuple(fields["wavelengths_nm"])
-    try:
-        return atmos_jax.Model(**fields)
-    except (TypeError, ValueError) as e:
-        raise InputError(f"--model JSON is not a valid Model: {e}",
-                         "use the fields of atmos_jax.Model (nodes, geometry, density, ...)") from None
 
 
 def pad_rows(arrays: dict, n_rows: int) -> dict:

@@ -1,7 +1,12 @@
 """Free parameters, their bounds and the smooth unbounded coordinates the solvers work in.
 
-Each fittable parameter of :class:`atmos_jax.Params` (``c, v, K, p_n, g`` and
-``ssa`` = ``Params.aerosol_ssa``) has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it:
+Each fittable parameter of :class:`atmos_jax.Params` (``atmos_jax.PARAMETER_NAMES`` =
+``c, v, K, p_n, g``, plus ``aerosol_ssa``) has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it.
+The fitting names ARE the ``Params`` field names; only the user-facing spelling ``ssa``
+(``--free c,v,ssa``, ``fixed={"ssa": 0.9}``) is accepted as an alias of ``aerosol_ssa``
+(:func:`canonical_name`). Three forms of c appear, each under its own name: ``c`` (physical,
+the ``Params`` field), ``c_scaled = c / C_UNIT`` (well-scaled covariance units) and the solver
+coordinate ``log_aod550``:
 
 * ``c``: ``u = log(AOD(550 nm))``, the *extinction* aerosol optical depth that
   ``c`` gives at the current ``v``, ``K`` and ``ssa``
@@ -17,7 +22,7 @@ Each fittable parameter of :class:`atmos_jax.Params` (``c, v, K, p_n, g`` and
 * ``K``: 0.656 ... 0.69 (the seed's range, Preetham's K at 400 ... 800 nm);
 * ``p_n``: 0 ... 0.1 (far below the King-factor pole at 6/7);
 * ``g``: 0 ... 0.95 (Henyey-Greenstein asymmetry, forward scattering);
-* ``ssa``: 0.5 ... 1.0 (aerosol single-scattering albedo; default fixed at 1 = no absorption).
+* ``aerosol_ssa``: 0.5 ... 1.0 (aerosol single-scattering albedo; default fixed at 1 = no absorption).
 
 The solver's unbounded variable ``theta`` maps onto the box by a scaled
 logistic, ``u = lo + (hi - lo) * sigmoid(theta)``. The MCMC prior is uniform
@@ -44,23 +49,40 @@ from jaxtyping import Array, Float
 from ._errors import InputError
 
 __all__ = ["BOUNDS", "C_UNIT", "TYPICAL_C_RANGE", "FreeParameters", "parse_free", "DEFAULT_FIXED", "aod_per_unit_c",
-           "params_kwargs", "PARAMS_FIELD"]
+           "canonical_name", "canonical_values", "PARAMETER_ORDER", "ALIASES", "coordinate_name"]
 
-PARAMETER_ORDER = ("c", "v", "K", "p_n", "g", "ssa")
-#: fitting names that differ from the ``atmos_jax.Params`` field
-PARAMS_FIELD = {"ssa": "aerosol_ssa"}
+#: the fittable ``atmos_jax.Params`` fields: ``atmos_jax.PARAMETER_NAMES`` + ``aerosol_ssa`` (checked by a test)
+PARAMETER_ORDER = ("c", "v", "K", "p_n", "g", "aerosol_ssa")
+#: user-facing spellings accepted on input (``--free``, ``--ssa``, ``fixed=``) -> the one internal name
+ALIASES = {"ssa": "aerosol_ssa"}
+#: ``c_scaled = c / C_UNIT``: the units of c in covariances and scaled value vectors
 C_UNIT = 1e-17
 #: hard boxes in physical units
 BOUNDS = {"aod550": (1e-3, 3.0), "v": (2.0, 5.0), "K": (0.656, 0.69), "p_n": (0.0, 0.1), "g": (0.0, 0.95),
-          "ssa": (0.5, 1.0)}
+          "aerosol_ssa": (0.5, 1.0)}
 #: the seed's range for c (documentation / multi-start seeds, not a prior)
 TYPICAL_C_RANGE = (6e-17, 25e-17)
 #: values used for fixed parameters unless the caller gives others
-DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76, "ssa": 1.0}
+DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76, "aerosol_ssa": 1.0}
 #: a typical starting point (turbidity 3, v 3.5)
-DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7, "ssa": 0.9}
+DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7, "aerosol_ssa": 0.9}
 TYPICAL_AOD_RANGE = (0.05, 0.5)
-UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1", "ssa": "1"}
+UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1", "aerosol_ssa": "1"}
+
+
+def canonical_name(name: str) -> str:
+    """The internal parameter name of a user-facing spelling (``ssa`` -> ``aerosol_ssa``)."""
+    return ALIASES.get(name, name)
+
+
+def canonical_values(values: dict | None) -> dict:
+    """{name: value} with aliases resolved (``{"ssa": 0.9}`` -> ``{"aerosol_ssa": 0.9}``)."""
+    return {canonical_name(k): v for k, v in (values or {}).items()}
+
+
+def coordinate_name(name: str) -> str:
+    """The solver coordinate of a parameter: ``log_aod550`` stands for c, the others are their own."""
+    return "log_aod550" if name == "c" else name
 
 
 def parse_free(names) -> tuple[str, ...]:
@@ -75,8 +97,8 @@ def parse_free(names) -> tuple[str, ...]:
     """
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
-    names = list(names)
-    valid = ", ".join(PARAMETER_ORDER)
+    names = [canonical_name(n) for n in names]
+    valid = ", ".join(PARAMETER_ORDER) + " (ssa = aerosol_ssa)"
     if not names:
         raise InputError("no free parameter given", f"name at least one of {valid}")
     for n in names:
@@ -87,16 +109,11 @@ def parse_free(names) -> tuple[str, ...]:
     return tuple(n for n in PARAMETER_ORDER if n in names)
 
 
-def aod_per_unit_c(v, K, ssa=1.0):
+def aod_per_unit_c(v, K, aerosol_ssa=1.0):
     """Extinction AOD(550 nm) per unit c at Junge exponent v, Mie factor K and ssa (default scale height)."""
     import atmos_jax
 
-    return atmos_jax.aerosol_optical_depth(atmos_jax.Params(c=1.0, v=v, K=K, aerosol_ssa=ssa), 550e-9)
-
-
-def params_kwargs(values: dict) -> dict:
-    """{fitting name: value} -> ``atmos_jax.Params`` keyword arguments (``ssa`` -> ``aerosol_ssa``)."""
-    return {PARAMS_FIELD.get(k, k): v for k, v in values.items()}
+    return atmos_jax.aerosol_optical_depth(atmos_jax.Params(c=1.0, v=v, K=K, aerosol_ssa=aerosol_ssa), 550e-9)
 
 
 def _box(name: str) -> tuple[float, float]:
@@ -111,8 +128,8 @@ class FreeParameters:
     """Which parameters are free (static, hashable) and how theta maps to them.
 
     Attributes:
-        names: free names in canonical order (subset of ``c, v, K, p_n, g, ssa``).
-        lower, upper: boxes on the coordinates ``u`` (log(c/1e-17) for ``c``).
+        names: free names in canonical order (subset of ``c, v, K, p_n, g, aerosol_ssa``).
+        lower, upper: boxes on the coordinates ``u`` (``log_aod550`` for ``c``).
 
     Example:
         >>> FreeParameters.from_names("c,v").names
@@ -143,20 +160,22 @@ class FreeParameters:
         u = self.coordinates(theta)
         out = {n: u[i] for i, n in enumerate(self.names) if n != "c"}
         if "c" in self.names:
-            ref = dict(DEFAULT_FIXED, **(fixed or {}))
+            ref = dict(DEFAULT_FIXED, **canonical_values(fixed))
             v = out.get("v", ref["v"])
             k = out.get("K", ref["K"])
-            ssa = out.get("ssa", ref["ssa"])
-            out["c"] = jnp.exp(u[self.names.index("c")]) / aod_per_unit_c(v, k, ssa)
+            ssa = out.get("aerosol_ssa", ref["aerosol_ssa"])
+            log_aod550 = u[self.names.index("c")]
+            out["c"] = jnp.exp(log_aod550) / aod_per_unit_c(v, k, ssa)
         return {n: out[n] for n in self.names}
 
-    def value_vector(self, theta: Float[Array, " n"], fixed: dict | None = None) -> Float[Array, " n"]:
-        """Physical values as a vector in ``names`` order (c in units of 1e-17: well scaled)."""
+    def scaled_values(self, theta: Float[Array, " n"], fixed: dict | None = None) -> Float[Array, " n"]:
+        """Physical values as a vector in ``names`` order, c as ``c_scaled = c / C_UNIT`` (well scaled)."""
         vals = self.values(theta, fixed)
         return jnp.stack([vals[n] / (C_UNIT if n == "c" else 1.0) for n in self.names])
 
     def theta_from_values(self, values: dict) -> Float[Array, " n"]:
         """Inverse map (values: c or extinction aod550, and v, K, ssa as needed); clipped 1e-9 of the box inside."""
+        values = canonical_values(values)
         ref = dict(DEFAULT_FIXED, **values)
         out = []
         for n, lo, hi in zip(self.names, self.lower, self.upper):
@@ -164,8 +183,8 @@ class FreeParameters:
                 aod = values.get("aod550")
                 if aod is None:
                     aod = float(ref["c"]) * float(aod_per_unit_c(float(ref["v"]), float(ref["K"]),
-                                                                 float(ref["ssa"])))
-                u = math.log(max(float(aod), 1e-300))
+                                                                 float(ref["aerosol_ssa"])))
+                u = math.log(max(float(aod), 1e-300))  # log_aod550
             else:
                 u = float(values[n])
             f = min(max((u - lo) / (hi - lo), 1e-9), 1.0 - 1e-9)

@@ -6,7 +6,7 @@
 * :func:`plot_corner`: corner plot of an MCMC chain (``corner`` package).
 * :func:`plot_traces`: walker traces per parameter.
 
-Every function writes a PNG atomically and returns its path.
+Every function writes a PNG atomically (:func:`fitting._files.atomic_path`) and returns its path.
 
 Example:
     >>> plot_observed_vs_fitted(result, "out/observed_vs_fitted.png")   # doctest: +SKIP
@@ -14,11 +14,11 @@ Example:
 
 from __future__ import annotations
 
-import os
 import pathlib
-import tempfile
 
 import numpy as np
+
+from ._files import atomic_path
 
 __all__ = ["plot_observed_vs_fitted", "plot_image_panels", "plot_corner", "plot_traces"]
 
@@ -34,15 +34,10 @@ def _pyplot():
 
 def _save(fig, path) -> pathlib.Path:
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
+        with atomic_path(path, ".png") as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         _pyplot().close(fig)
     return path
 
@@ -50,14 +45,14 @@ def _save(fig, path) -> pathlib.Path:
 def plot_observed_vs_fitted(result, path, title: str | None = None) -> pathlib.Path:
     """Scatter of observed vs fitted values (per channel) and residual/sigma vs scattering angle."""
     plt = _pyplot()
-    obs = result.args.obs
-    n = result.info.n_rows_used
+    obs = result.fit_args.obs
+    n = result.observation_info.n_rows_used
     y, f = result.observed, result.fitted
     w = np.asarray(obs.weight)[:n] > 0
     sig = np.asarray(obs.sigma)[:n]
     cosang = np.sum(np.asarray(obs.view_dirs)[:n] * np.asarray(obs.sun_dirs)[:n], axis=1)
     ang = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
-    names = list(result.info.channel_names) or [f"ch{i}" for i in range(y.shape[1])]
+    names = list(result.observation_info.channel_names) or [f"ch{i}" for i in range(y.shape[1])]
     cmap = plt.get_cmap("viridis" if len(names) > 3 else "brg")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
     for c, name in enumerate(names):
@@ -84,17 +79,17 @@ def plot_observed_vs_fitted(result, path, title: str | None = None) -> pathlib.P
 
 
 def _tonemap(img: np.ndarray, scale: float) -> np.ndarray:
-    from atmos_jax._image_io import encode_srgb
+    import atmos_jax
 
-    return encode_srgb(np.nan_to_num(img) * scale)
+    return atmos_jax.encode_srgb(np.nan_to_num(img) * scale)
 
 
 def plot_image_panels(observed, fitted, residual, path, used_mask=None) -> pathlib.Path:
     """Observed | fitted | residual/sigma (masked pixels grey) for a photo fit."""
     plt = _pyplot()
-    from atmos_jax._image_io import auto_exposure
+    import atmos_jax
 
-    k = auto_exposure(observed, used_mask)
+    k = atmos_jax.auto_exposure(observed, used_mask)
     fig, ax = plt.subplots(1, 3, figsize=(12, 4.2))
     ax[0].imshow(_tonemap(observed, k))
     ax[0].set_title("observed")

@@ -1,13 +1,16 @@
 """Fit results and their ``result.json`` form (docs/scene-format.md, "Result file").
 
-:class:`FitResult` holds everything one fit reports; :meth:`FitResult.to_dict`
+:class:`FitResult` holds everything one fit reports, every field declared and
+set once when the fit builds it (a frozen dataclass: nothing is patched on
+afterwards). The MCMC posterior is an optional declared field:
+``fitting.sample_posterior`` returns a NEW result
+(``dataclasses.replace(result, posterior=...)``). :meth:`FitResult.to_dict`
 gives the schema exactly (``status``, ``n_steps``, ``cost``, ``wall_time_s``,
-``model``, ``free``, ``estimates`` with ``c, v, K, p_n`` (and ``g``, ``ssa``) always
+``model``, ``free``, ``estimates`` with ``c, v, K, p_n, g, aerosol_ssa`` always
 present and fixed ones marked ``"fixed": true``, ``derived`` (``aod`` is the
-extinction AOD, i.e. includes 1/ssa; ``scattering_aod_440`` = ssa x AOD(440)), ``diagnostics``,
-``provenance``; ``posterior`` after MCMC; ``reference`` for AERONET).
-:func:`write_json` writes atomically (temporary file + ``os.replace``); JSON has
-no NaN: non-finite numbers are written as ``null``.
+extinction AOD, i.e. includes 1/ssa; ``scattering_aod_440`` = ssa x AOD(440)),
+``diagnostics``, ``provenance``; ``posterior`` after MCMC; ``reference`` for
+AERONET). Files are written by :func:`fitting._files.write_json` (atomic).
 
 Example:
     >>> res.to_dict()["estimates"]["c"]           # doctest: +SKIP
@@ -18,56 +21,18 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
-import os
 import pathlib
 import sys
-import tempfile
 
 import numpy as np
 
 from ._diagnostics import AOD_WAVELENGTHS_NM, Diagnostics
-from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER
+from ._files import to_jsonable
+from ._least_squares import FitArgs
+from ._observation import NoiseModel, ObservationInfo
+from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, coordinate_name
 
-__all__ = ["FitResult", "write_json", "to_jsonable", "provenance"]
-
-
-def to_jsonable(x):
-    """Plain JSON types: arrays -> lists, numpy scalars -> floats/ints, NaN/inf -> None."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, pathlib.Path):
-        return str(x)
-    if hasattr(x, "shape") and hasattr(x, "dtype"):  # jax arrays
-        return to_jsonable(np.asarray(x))
-    return x
-
-
-def write_json(path, data: dict) -> pathlib.Path:
-    """Write ``data`` as indented JSON atomically (temp file in the same folder, then ``os.replace``)."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(to_jsonable(data), f, indent=2, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+__all__ = ["FitResult", "ImageFit", "Posterior", "provenance"]
 
 
 def provenance(inputs: dict | None = None, argv=None) -> dict:
@@ -91,25 +56,75 @@ def _pair(value, std) -> dict:
     return {"value": value, "std": std}
 
 
-@dataclasses.dataclass
-class FitResult:
-    """One fit's outcome.
+@dataclasses.dataclass(frozen=True)
+class ImageFit:
+    """What a photo fit keeps of its image (for the fitted render, residual maps and panels).
 
     Attributes:
-        status: ``"converged"`` or the solver's reason in words; success: bool.
+        path: the image file (None for an in-memory image); sha256: its digest.
+        pixels: (H, W, 3) the observed linear values.
+        camera: the ``atmos_jax`` camera of the scene; sun_dir: (3,) unit vector toward the sun.
+        sky: (H, W) pixels the camera sees above the horizon.
+        scene: the :class:`~fitting._scene.Scene` used.
+    """
+
+    path: pathlib.Path | None
+    sha256: str
+    pixels: np.ndarray
+    camera: object
+    sun_dir: np.ndarray
+    sky: np.ndarray
+    scene: object
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.pixels.shape[:2]
+
+
+@dataclasses.dataclass(frozen=True)
+class Posterior:
+    """An emcee posterior around a fit (physical units, c physical).
+
+    Attributes:
+        summary: the ``result.json`` ``posterior`` object (median/q16/q84 per parameter,
+            acceptance, autocorrelation times, chain file, likelihood, prior).
+        names: the free parameters, in column order.
+        samples: (S, n) samples after burn-in; chain: (steps, walkers, n) every step.
+    """
+
+    summary: dict
+    names: tuple
+    samples: np.ndarray
+    chain: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """One fit's outcome (built once by the fit; never modified).
+
+    Attributes:
+        solver_result: the ``optx.RESULTS`` member of the best start (None: no finite start).
+        status: ``"converged"`` or the solver's reason in words (from ``solver_result``).
         n_steps, cost (0.5 * sum of squared whitened residuals), wall_time_s.
         model: ``Model.describe()``; free: fitted names; fixed: {name: value}
             of the others with ``fixed_reason``.
         diagnostics: :class:`~fitting._diagnostics.Diagnostics`.
-        observation: facts about the data used (pixels, masks, budget, noise, exposure mode).
+        observation: facts about the data used (pixels, masks, budget, exposure mode, scene).
         theta: the solver's optimum (unbounded coordinates).
         notes: plain-language remarks (defaults chosen and why).
-        provenance, posterior, reference: dicts (posterior/reference may be None).
+        provenance: command line, versions, {input: sha256}.
         fitted: (N_used, C) model values at the optimum (data units, exposure applied); observed: same.
+        fit_args: the :class:`~fitting._least_squares.FitArgs` solved (data, model, free set).
+        observation_info: the :class:`~fitting._observation.ObservationInfo` (rows, mask, channels).
+        noise: the :class:`~fitting._observation.NoiseModel` of the data.
+        model_choice: facts of the per-scene model choice (``model="auto"``), else None.
+        image: :class:`ImageFit` for photo fits, else None.
+        reference: another retrieval beside ours (AERONET's inversion), else None.
+        posterior: :class:`Posterior` after ``fitting.sample_posterior``, else None.
     """
 
+    solver_result: object
     status: str
-    success: bool
     n_steps: int
     cost: float
     wall_time_s: float
@@ -120,14 +135,24 @@ class FitResult:
     diagnostics: Diagnostics
     observation: dict
     theta: np.ndarray
-    notes: list = dataclasses.field(default_factory=list)
-    provenance: dict = dataclasses.field(default_factory=dict)
-    posterior: dict | None = None
+    notes: tuple
+    provenance: dict
+    fitted: np.ndarray
+    observed: np.ndarray
+    fit_args: FitArgs
+    observation_info: ObservationInfo
+    noise: NoiseModel
+    model_choice: dict | None = None
+    image: ImageFit | None = None
     reference: dict | None = None
-    fitted: np.ndarray | None = None
-    observed: np.ndarray | None = None
-    args: object = None
-    info: object = None
+    posterior: Posterior | None = None
+
+    @property
+    def success(self) -> bool:
+        """Whether the solver converged (``solver_result == optx.RESULTS.successful``)."""
+        import optimistix as optx
+
+        return self.solver_result is not None and bool(self.solver_result == optx.RESULTS.successful)
 
     @property
     def estimates(self) -> dict:
@@ -136,6 +161,23 @@ class FitResult:
         out.update(self.fixed)
         out.update(self.diagnostics.values)
         return out
+
+    def params(self):
+        """``atmos_jax.Params`` at the estimates (fixed values where not free)."""
+        import atmos_jax
+
+        return atmos_jax.Params(**{n: float(v) for n, v in self.estimates.items()})
+
+    def fitted_image(self) -> np.ndarray:
+        """(H, W, C) the fitted model rendered over the whole photo, times the fitted exposure (photo fits)."""
+        import atmos_jax
+        import jax.numpy as jnp
+
+        if self.image is None:
+            raise ValueError("fitted_image() needs a photo fit (result.image is None)")
+        rendered = atmos_jax.render(self.image.camera, jnp.asarray(self.image.sun_dir), self.params(),
+                                    self.fit_args.model)
+        return np.asarray(rendered) * np.asarray(self.diagnostics.exposure)[None, None, :]
 
     def to_dict(self) -> dict:
         """The ``result.json`` object."""
@@ -164,8 +206,9 @@ class FitResult:
             "correlation": {"names": list(d.names), "matrix": d.correlation},
             "covariance": {"names": list(d.names), "matrix": d.covariance},
             "singular_values": d.singular_values,
-            "singular_values_units": "weighted Jacobian w.r.t. the solver coordinates (log AOD550 for c; v, K, p_n, g, ssa as they are)",
-            "coordinate_correlation": {"names": [("log_aod550" if n == "c" else n) for n in d.names],
+            "singular_values_units": "weighted Jacobian w.r.t. the solver coordinates (log_aod550 for c; "
+                                     "v, K, p_n, g, aerosol_ssa as they are)",
+            "coordinate_correlation": {"names": [coordinate_name(n) for n in d.names],
                                        "matrix": d.coordinate_correlation},
             "condition_number": d.condition_number,
             "reduced_chi2": d.reduced_chi2,
@@ -175,16 +218,18 @@ class FitResult:
             "warnings": list(d.warnings),
             "notes": list(self.notes),
         }
+        observation = dict(self.observation, noise=self.noise.describe())
+        if self.model_choice is not None:
+            observation["model_choice"] = self.model_choice
         out = {"status": self.status, "n_steps": self.n_steps, "cost": self.cost,
                "wall_time_s": self.wall_time_s, "model": self.model, "free": list(self.free),
                "estimates": est, "derived": derived, "diagnostics": diagnostics,
-               "observation": self.observation, "provenance": self.provenance}
+               "observation": observation, "provenance": self.provenance}
         if self.posterior is not None:
-            out["posterior"] = self.posterior
+            out["posterior"] = self.posterior.summary
         if self.reference is not None:
             out["reference"] = self.reference
         return to_jsonable(out)
-
     def summary(self, truth: dict | None = None) -> str:
         """A few human-readable lines (estimates +- std, derived AOD/alpha, warnings)."""
         lines = [f"status: {self.status} after {self.n_steps} steps, cost {self.cost:.6g}, "

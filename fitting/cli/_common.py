@@ -59,13 +59,16 @@ def check_ssa(a) -> None:
     if a.ssa is None or a.ssa == "free" or a.free is None:
         return
     names = [n.strip() for n in str(a.free).split(",")]
-    if "ssa" in names:
+    if "ssa" in names or "aerosol_ssa" in names:
         raise UsageError(f"--ssa {a.ssa} fixes ssa but --free {a.free} frees it; fix: drop ssa from --free, "
                          "or give --ssa free")
 
 
-def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: bool = False) -> None:
-    """Options shared by every fit: free set, ssa, model, solver, MCMC, output."""
+def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: bool = False, *,
+                    robust: str = "none", robust_help: str = "robust loss", sun_cone: float = 5.0,
+                    sun_cone_help: str = "ignore data within DEG of the sun (default 5)") -> None:
+    """Options shared by every fit: free set, ssa, model, solver, MCMC, output (``robust`` / ``sun_cone``:
+    the command's defaults and their help)."""
     g = p.add_argument_group("fit")
     g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g,ssa "
                    f"(default {default_free})")
@@ -84,9 +87,8 @@ def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: 
     g.add_argument("--solver", default="lm", choices=("lm", "dogleg", "gauss-newton", "bfgs"),
                    help="least-squares solver (default lm = Levenberg-Marquardt)")
     g.add_argument("--multistart", type=int, default=0, metavar="N", help="extra random starts from the prior box")
-    g.add_argument("--robust", default="none", choices=("none", "huber", "cauchy"), help="robust loss")
-    g.add_argument("--sun-cone", type=float, default=5.0, metavar="DEG",
-                   help="ignore data within DEG of the sun (default 5)")
+    g.add_argument("--robust", default=robust, choices=("none", "huber", "cauchy"), help=robust_help)
+    g.add_argument("--sun-cone", type=float, default=sun_cone, metavar="DEG", help=sun_cone_help)
     m = p.add_argument_group("posterior")
     m.add_argument("--mcmc", action="store_true", help="sample the posterior with emcee after the fit")
     m.add_argument("--walkers", type=int, default=32, metavar="N", help="emcee walkers (default 32)")
@@ -141,11 +143,11 @@ def progress(message: str) -> None:
 
 def run_guarded(body, argv) -> int:
     """Run ``body(argv)``; bad input -> one line + exit 2, other errors -> one line + exit 1."""
-    from .._errors import InputError
+    import fitting
 
     try:
         return int(body(argv) or 0)
-    except (UsageError, InputError) as e:
+    except (UsageError, fitting.InputError) as e:
         return fail(str(e))
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
@@ -158,20 +160,18 @@ def run_guarded(body, argv) -> int:
         return EXIT_INTERNAL
 
 
-def write_outputs(result, out: pathlib.Path, *, force: bool, image_outputs=None, mcmc=None) -> list:
-    """Write result.json, the observed-vs-fitted figure, image outputs and the MCMC chain plots.
+def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None):
+    """Write result.json, the observed-vs-fitted figure, a photo's images and the MCMC chain plots.
+
+    Everything is written from the result alone (``result.image`` for a photo's fitted
+    render and residual maps, ``result.posterior`` for the chain plots).
 
     Args:
         result: a FitResult.
-        image_outputs: callable(out) -> list of paths (fitted render, residual), for photos.
         mcmc: (walkers, steps) to sample the posterior first, or None.
-    Returns the written paths.
+    Returns (the result written, which carries the posterior when sampled; the written paths).
     """
-    import numpy as np
-
-    from .._api import sample_posterior
-    from .._plots import plot_corner, plot_observed_vs_fitted, plot_traces
-    from .._result import write_json
+    import fitting
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -181,34 +181,33 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, image_outputs=None,
         if chain_path.exists() and force:
             chain_path.unlink()
         progress(f"MCMC: {walkers} walkers x {steps} steps ...")
-        summary = sample_posterior(result, n_walkers=walkers, n_steps=steps, chain_path=chain_path, progress=True)
+        result = fitting.sample_posterior(result, n_walkers=walkers, n_steps=steps, chain_path=chain_path,
+                                          progress=True)
         written.append(chain_path)
-        sampler = result.sampler
-        fixed = result.args.fixed_dict()
-        fp = result.args.free
-        import jax
-        import jax.numpy as jnp
+        post = result.posterior
+        written.append(fitting.plot_corner(post.samples, post.names, out / "corner.png"))
+        written.append(fitting.plot_traces(post.chain, post.names, out / "traces.png"))
+    if result.image is not None:
+        from ._image_outputs import write_image_outputs
 
-        flat = sampler.get_chain(discard=summary["discard"], flat=True)
-        vals = np.asarray(jax.vmap(lambda t: jnp.stack(list(fp.values(t, fixed).values())))(jnp.asarray(flat)))
-        written.append(plot_corner(vals, fp.names, out / "corner.png"))
-        chain = sampler.get_chain()
-        cv = np.asarray(jax.vmap(jax.vmap(lambda t: jnp.stack(list(fp.values(t, fixed).values()))))(
-            jnp.asarray(chain)))
-        written.append(plot_traces(cv, fp.names, out / "traces.png"))
-    if image_outputs is not None:
-        written += list(image_outputs(out))
-    written.append(plot_observed_vs_fitted(result, out / "observed_vs_fitted.png"))
-    written.append(write_json(out / "result.json", result.to_dict()))
-    return written
+        progress("rendering the fitted image ...")
+        written += write_image_outputs(result, out, force=force)
+    written.append(fitting.plot_observed_vs_fitted(result, out / "observed_vs_fitted.png"))
+    written.append(fitting.write_json(out / "result.json", result.to_dict()))
+    return result, written
 
 
 def start_fit(a):
-    """The shared prologue of the fitting subcommands: validate ``--ssa`` and the output folder, then float64.
+    """The shared prologue of the fitting subcommands: validate ``--free``, ``--ssa`` and the output folder,
+    then float64.
 
     Returns the output folder (``pathlib.Path``); raises the one-line errors of
-    :func:`check_ssa` / :func:`check_out_dir` before anything is written.
+    ``parse_free`` / :func:`check_ssa` / :func:`check_out_dir` before anything is written.
     """
+    if a.free is not None:
+        import fitting
+
+        fitting.parse_free(a.free)
     check_ssa(a)
     out = check_out_dir(a.out, a.force)
     enable_float64()

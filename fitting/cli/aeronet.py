@@ -26,26 +26,23 @@ def build_parser():
                    help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
     p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
                    help="multiple scattering for a --model given by name (default sos-fast)")
-    add_fit_options(p, "c,v,g", aeronet_ssa=True)
     # AERONET defaults (benchmarks/real_data.py): HG cannot follow the aureole inside 10 deg; Cauchy drops outliers
-    p.set_defaults(robust="cauchy", sun_cone=10.0)
-    for act in p._actions:
-        if act.dest == "robust":
-            act.help = "robust loss (default cauchy: isolated outliers in the scans)"
-        elif act.dest == "sun_cone":
-            act.help = "ignore points within DEG scattering angle of the sun (default 10: HG cannot follow the aureole)"
+    add_fit_options(p, "c,v,g", aeronet_ssa=True, robust="cauchy",
+                    robust_help="robust loss (default cauchy: isolated outliers in the scans)", sun_cone=10.0,
+                    sun_cone_help="ignore points within DEG scattering angle of the sun (default 10: HG cannot "
+                                  "follow the aureole)")
     return p
 
 
 def _channels(text: str):
-    from .._errors import InputError
+    import fitting
 
     if text.strip().lower() == "all":
         return None
     try:
         return tuple(int(float(c)) for c in text.split(",") if c.strip())
     except ValueError:
-        raise InputError(f"--channels {text!r} is not a comma-separated list of nm", "e.g. 440,500,675,870") from None
+        raise fitting.InputError(f"--channels {text!r} is not a comma-separated list of nm", "e.g. 440,500,675,870") from None
 
 
 def main(argv=None) -> int:
@@ -56,26 +53,22 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
     out = start_fit(a)
-    from .._api import fit_aeronet
-    from .._io_aeronet import find_sequence, load_aeronet_sequences
-    from .._observation import NoiseModel
+    import fitting
 
-    seqs = load_aeronet_sequences(a.path)
+    channels_nm = _channels(a.channels)
+    seqs = fitting.load_aeronet_sequences(a.path)
     if a.time is not None:
-        seqs = [find_sequence(seqs, a.time)]
+        seqs = [fitting.find_sequence(seqs, a.time)]
     progress(f"{len(seqs)} sequence(s) to fit (the first fit compiles, ~30 s) ...")
-    from .._io_image import file_sha256
-
-    sha = file_sha256(a.path)
+    inputs = {str(a.path): fitting.file_sha256(a.path)}
     for i, q in enumerate(seqs):
-        (res,) = fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
-                             noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
-                             sun_cone_deg=a.sun_cone, channels_nm=_channels(a.channels),
-                             multiple_scattering=a.multiple_scattering, ssa=a.ssa,
-                             argv=command_line("aeronet", argv))
-        res.provenance["inputs"] = {str(a.path): sha}
+        (res,) = fitting.fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
+                                     noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
+                                     robust=a.robust, sun_cone_deg=a.sun_cone, channels_nm=channels_nm,
+                                     multiple_scattering=a.multiple_scattering, ssa=a.ssa, inputs=inputs,
+                                     argv=command_line("aeronet", argv))
         sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
-        write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+        res, _ = write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
         ref = res.reference
         ours = ref["ours"]
         theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}"

@@ -47,18 +47,15 @@ def _main(argv) -> int:
 
     enable_float64()
     t0 = time.perf_counter()
-    from .._api import fit_image
-    from .._observation import NoiseModel
-    from .image import image_outputs
+    import fitting
 
     d = data_dir()
     truth = json.loads((d / "demo_truth.json").read_text())
+    inputs = fitting.load_image_inputs(d / "demo_sky.exr", d / "demo_scene.json")
     progress("fitting the bundled 96x96 demo sky (compiling the model first, ~30 s) ...")
-    noise = NoiseModel(rel=truth["relative_noise"])
-    res = fit_image(d / "demo_sky.exr", d / "demo_scene.json", noise=noise, argv=command_line("demo", argv))
-    res.noise = noise
-    write_outputs(res, out, force=a.force, image_outputs=image_outputs(res, a.force),
-                  mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    res = fitting.fit_image(inputs, noise=fitting.NoiseModel(rel=truth["relative_noise"]),
+                            argv=command_line("demo", argv))
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     dv = res.diagnostics
     print(f"{'':10s}{'estimate':>14s}{'std':>11s}{'truth':>14s}{'pull':>8s}")
     for name in res.free:

@@ -66,69 +66,6 @@ def _overrides(a, image_shape) -> dict:
     return over
 
 
-def image_outputs(result, force: bool):
-    """A writer for fitted.exr / residual.exr / residual.png / panels.png."""
-
-    def write(out):
-        import warnings
-
-        import numpy as np
-        from atmos_jax._image_io import write_exr, write_png_srgb
-        from atmos_jax._render import render
-
-        from .._least_squares import params_from_theta
-        from .._plots import plot_image_panels
-
-        import jax.numpy as jnp
-
-        ex = result.extra
-        progress("rendering the fitted image ...")
-        params = params_from_theta(jnp.asarray(result.theta), result.args)
-        fitted = np.asarray(render(ex["camera"], jnp.asarray(ex["sun_dir"]), params, result.args.model))
-        fitted = fitted * np.asarray(result.diagnostics.exposure)[None, None, :]
-        observed = ex["image"].pixels
-        sky = np.asarray(ex["camera"].valid_mask()) & (np.asarray(ex["camera"].directions())[..., 2] > 0)
-        noise = result.noise
-        sigma = noise.sigma(observed.reshape(-1, observed.shape[2]), sky.reshape(-1, 1).repeat(3, 1))
-        resid = (observed - fitted) / sigma.reshape(observed.shape)
-        resid = np.where(sky[..., None], resid, np.nan)
-        paths = [write_exr(out / "fitted.exr", fitted, {"atmos:what": "fitted model radiance x exposure"},
-                           overwrite=force),
-                 write_exr(out / "residual.exr", resid, {"atmos:what": "(observed - fitted) / sigma"},
-                           overwrite=force)]
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            mean = np.nanmean(resid, axis=2)
-        rgb = np.stack([np.clip(mean / 4, 0, 1), np.zeros_like(mean), np.clip(-mean / 4, 0, 1)], axis=2)
-        paths.append(write_png_srgb(out / "residual.png", np.nan_to_num(rgb), overwrite=force))
-        paths.append(plot_image_panels(observed, fitted, mean, out / "panels.png",
-                                       used_mask=result.info.mask))
-        return paths
-
-    return write
-
-
-def _precheck(img, scene, a) -> None:
-    """Validate geometry and mask before any progress output (bad input: one line only)."""
-    from atmos_jax._camera import camera_from_dict
-
-    from .._errors import InputError
-    from .._io_image import read_mask, validate_image
-    from .._parameters import parse_free
-
-    if a.free is not None:
-        parse_free(a.free)
-    if scene.camera is None:
-        raise InputError("no camera geometry is given for the image",
-                         'add a "camera" block to the scene file, or give --camera and its flags')
-    try:
-        camera_from_dict(scene.camera)
-    except ValueError as e:
-        raise InputError(str(e)) from None
-    mask_path = a.mask if a.mask is not None else scene.mask
-    validate_image(img, read_mask(mask_path, img.shape) if mask_path is not None else None)
-
-
 def main(argv=None) -> int:
     """Entry point of ``atmos-fit image``."""
     return run_guarded(_main, argv)
@@ -137,24 +74,18 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
     out = start_fit(a)
-    from .._api import fit_image
-    from .._io_image import read_image
-    from .._observation import NoiseModel
-    from .._scene import load_scene
+    import fitting
 
-    img_probe = read_image(a.path)
-    scene = load_scene(a.scene, _overrides(a, img_probe.shape))
-    img = img_probe if scene.color_encoding in (None, img_probe.encoding) else read_image(a.path, scene.color_encoding)
-    _precheck(img, scene, a)
-    noise = NoiseModel(kind=a.noise, rel=a.rel_noise)
-    progress(f"fitting {a.path} ({img.shape[1]}x{img.shape[0]}, budget {a.max_pixels} pixels; the first fit "
-             "compiles, ~30 s) ...")
-    res = fit_image(img, scene, mask=a.mask, free=a.free, model=a.model, solver=a.solver, noise=noise,
-                    gains=a.gains, robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
-                    multistart=a.multistart, ssa=a.ssa, argv=command_line("image", argv))
-    res.noise = noise
-    write_outputs(res, out, force=a.force, image_outputs=image_outputs(res, a.force),
-                  mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    # every input check happens here, once, before anything is compiled (one line on bad input)
+    overrides = _overrides(a, fitting.image_shape(a.path))
+    inputs = fitting.load_image_inputs(a.path, a.scene, overrides=overrides, mask=a.mask)
+    h, w = inputs.image.shape
+    progress(f"fitting {a.path} ({w}x{h}, budget {a.max_pixels} pixels; the first fit compiles, ~30 s) ...")
+    res = fitting.fit_image(inputs, free=a.free, model=a.model, solver=a.solver,
+                            noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise), gains=a.gains,
+                            robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
+                            multistart=a.multistart, ssa=a.ssa, argv=command_line("image", argv))
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")
     return 0

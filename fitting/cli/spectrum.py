@@ -38,15 +38,15 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
     out = start_fit(a)
-    from .._api import fit_spectra
-    from .._observation import NoiseModel
+    import fitting
 
     progress(f"fitting {a.path} (the first fit compiles, ~30 s) ...")
-    res = fit_spectra(a.path, a.scene, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
-                      noise=NoiseModel(rel=a.rel_noise, floor_fraction=0.001), robust=a.robust,
-                      sun_cone_deg=a.sun_cone, multistart=a.multistart,
-                      multiple_scattering=a.multiple_scattering, ssa=a.ssa, argv=command_line("spectrum", argv))
-    write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    res = fitting.fit_spectra(a.path, a.scene, free=a.free, model=a.model, solver=a.solver,
+                              bandwidth_nm=a.bandwidth, noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
+                              robust=a.robust, sun_cone_deg=a.sun_cone, multistart=a.multistart,
+                              multiple_scattering=a.multiple_scattering, ssa=a.ssa,
+                              argv=command_line("spectrum", argv))
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")
     return 0

@@ -2,7 +2,7 @@
 """Regenerate the bundled demo sky (``demo_sky.exr``, ``demo_scene.json``, ``demo_truth.json``).
 
 A 96 x 96 all-sky equidistant fisheye, sun at zenith 50 deg / azimuth 135 deg,
-rendered with ``fitting.choose_model("auto")`` in linear sRGB with the ASTM
+rendered with ``atmos_jax.Model(nodes=8)`` (spherical) in linear sRGB with the ASTM
 G173 solar spectrum, at AOD(550) = 0.20 and v = 3.3 (Angstrom 1.3), other
 parameters at their defaults; multiplied by an exposure of 40 and given 2 %
 Gaussian relative noise (seed 20240601).
@@ -21,12 +21,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import atmos_jax as aj  # noqa: E402
-from atmos_jax._camera import camera_from_dict  # noqa: E402
-from atmos_jax._image_io import write_exr  # noqa: E402
-from atmos_jax._render import render  # noqa: E402
-from fitting._api import image_model  # noqa: E402
-from fitting._observation import choose_model  # noqa: E402
-from fitting._parameters import aod_per_unit_c  # noqa: E402
+import fitting  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 SCENE = {"sun": {"zenith_deg": 50.0, "azimuth_deg": 135.0},
@@ -37,15 +32,16 @@ AOD550, V, EXPOSURE, REL_NOISE, SEED = 0.20, 3.3, 40.0, 0.02, 20240601
 
 
 def main():
-    c = AOD550 / float(aod_per_unit_c(V, aj.Params().K))
+    c = AOD550 / float(fitting.aod_per_unit_c(V, aj.Params().K))
     params = aj.Params(c=c, v=V)
-    model = image_model(choose_model("auto"))
-    cam = camera_from_dict(SCENE["camera"])
+    # the Model the demo was first rendered with (linear sRGB, ASTM G173 solar spectrum)
+    model = aj.Model(nodes=8).replace(spectral="linear-srgb", camera=None, solar="astm-g173", wavelengths_nm=None)
+    cam = aj.camera_from_dict(SCENE["camera"])
     sun = aj.sun_direction(SCENE["sun"]["zenith_deg"], SCENE["sun"]["azimuth_deg"])
-    clean = np.asarray(render(cam, sun, params, model)) * EXPOSURE
+    clean = np.asarray(aj.render(cam, sun, params, model)) * EXPOSURE
     rng = np.random.default_rng(SEED)
     noisy = clean * (1.0 + REL_NOISE * rng.standard_normal(clean.shape))
-    write_exr(HERE / "demo_sky.exr", noisy, {"atmos:note": "synthetic demo sky; truth in demo_truth.json"},
+    aj.write_exr(HERE / "demo_sky.exr", noisy, {"atmos:note": "synthetic demo sky; truth in demo_truth.json"},
               overwrite=True)
     (HERE / "demo_scene.json").write_text(json.dumps(SCENE, indent=2) + "\n")
     truth = {"c": c, "v": V, "K": float(params.K), "p_n": float(params.p_n), "g": float(params.g),

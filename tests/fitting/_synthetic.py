@@ -5,11 +5,8 @@ import functools
 import numpy as np
 
 import atmos_jax as aj
-from atmos_jax._camera import camera_from_dict
-from atmos_jax._render import render
-from fitting._api import image_model
 from fitting._io_image import SkyImage
-from fitting._observation import choose_model
+from fitting._model_choice import image_model, model_from_name
 from fitting._parameters import aod_per_unit_c
 from fitting._scene import load_scene
 
@@ -23,7 +20,7 @@ CAMERAS = {
 
 @functools.lru_cache(maxsize=None)
 def fit_model():
-    return image_model(choose_model("fast"))
+    return image_model(model_from_name("fast"))
 
 
 def truth_params(aod550=0.2, v=3.3):
@@ -33,9 +30,9 @@ def truth_params(aod550=0.2, v=3.3):
 
 @functools.lru_cache(maxsize=None)
 def clean_image(camera: str, aod550=0.2, v=3.3):
-    cam = camera_from_dict(CAMERAS[camera])
+    cam = aj.camera_from_dict(CAMERAS[camera])
     p = aj.Params(**truth_params(aod550, v))
-    return np.asarray(render(cam, aj.sun_direction(SUN["zenith_deg"], SUN["azimuth_deg"]), p, fit_model()))
+    return np.asarray(aj.render(cam, aj.sun_direction(SUN["zenith_deg"], SUN["azimuth_deg"]), p, fit_model()))
 
 
 def noisy_sky(camera: str, seed: int, rel=0.02, exposure=25.0, aod550=0.2, v=3.3) -> SkyImage:

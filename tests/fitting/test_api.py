@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 
 import atmos_jax as aj
-from fitting._api import fit_aeronet, fit_spectra
-from fitting._errors import InputError
+from fitting import InputError, fit_aeronet, fit_spectra, model_from_name
 from fitting._io_spectra import SkySpectra
-from fitting._observation import choose_model
 from fitting._parameters import aod_per_unit_c
 from fitting._scene import load_scene
 
@@ -24,7 +22,7 @@ def test_spectra_round_trip_absolute_units():
                                "radiance_units": "W m-2 sr-1 nm-1"})
     zen, az = np.meshgrid([10.0, 30.0, 45.0, 60.0, 75.0], [150.0, 170.0, 200.0, 240.0, 300.0, 0.0, 90.0])
     zen, az = zen.ravel(), az.ravel()
-    model = choose_model("fast").replace(spectral="spectrum", wavelengths_nm=WL)
+    model = model_from_name("fast").replace(spectral="spectrum", wavelengths_nm=WL)
     dirs = aj.direction_from_angles(np.radians(zen), np.radians(az))
     rad = np.asarray(aj.sky_radiance(dirs, aj.sun_direction(45.0, 180.0), aj.Params(**truth), model))
     rad = rad * aj.solar_irradiance_at(WL, 10.0)[None, :]  # no date: Earth-Sun factor 1
@@ -32,7 +30,7 @@ def test_spectra_round_trip_absolute_units():
     sigma = 0.03 * rad
     noisy = rad + sigma * rng.standard_normal(rad.shape)
     sp = SkySpectra(np.tile(WL, zen.size), np.repeat(zen, 4), np.repeat(az, 4), noisy.ravel(), sigma.ravel())
-    res = fit_spectra(sp, sc, model=choose_model("fast"))
+    res = fit_spectra(sp, sc, model=model_from_name("fast"))
     assert res.status == "converged" and res.free == ("c", "v", "g")
     assert not res.diagnostics.covariance_scaled  # sigma given: calibrated
     for name in ("c", "v", "g"):
@@ -49,19 +47,21 @@ def test_float64_is_required():
         jax.config.update("jax_enable_x64", True)
 
 
-def test_choose_model_names_and_json():
-    assert choose_model("auto").nodes == 8
-    assert choose_model('{"nodes": 5}').nodes == 5
+def test_model_from_name_names_and_json():
+    # "auto" depends on the scene: no fixed configuration stands for it (no silent fallback)
+    with pytest.raises(InputError, match="auto"):
+        model_from_name("auto")
+    assert model_from_name('{"nodes": 5}').nodes == 5
     with pytest.raises(InputError):
-        choose_model('{"nodes": "many"')
+        model_from_name('{"nodes": "many"')
     with pytest.raises(InputError):
-        choose_model('{"geometry": "flat-earth"}')
+        model_from_name('{"geometry": "flat-earth"}')
 
 
 def test_aeronet_haifa_sequence_end_to_end(shared_dir):
     path = (shared_dir / "data/external/aeronet-technion-haifa/data/aeronet/2017_09/"
             "170901_170930_Technion_Haifa_IL.alm")
-    (res,) = fit_aeronet(path, "2017-09-05T05:46:19Z", model=choose_model("fast"))
+    (res,) = fit_aeronet(path, "2017-09-05T05:46:19Z", model=model_from_name("fast"))
     assert res.status == "converged"
     ref = res.reference
     assert ref["available"] and ref["alpha440_870"] == pytest.approx(1.027814)
@@ -73,7 +73,7 @@ def test_aeronet_haifa_sequence_end_to_end(shared_dir):
 
 
 def test_auto_model_for_measured_directions_judges_the_lowest_sun_at_the_measured_band_edges():
-    from fitting._api import auto_model_directions
+    from fitting._model_choice import auto_model_directions
 
     views = np.asarray(aj.direction_from_angles(np.radians([0.0, 10.0, 20.0, 20.0]), np.radians([0.0, 90.0, 180.0,
                                                                                                   180.0])))

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from atmos_jax._image_io import write_exr, write_png_srgb
+from atmos_jax import write_exr, write_png_srgb
 from fitting.cli import main
 
 from ._synthetic import CAMERAS, SUN, noisy_sky

@@ -144,10 +144,8 @@ def test_haifa_allsky_example(shared_dir, tmp_path):
     assert 0.3 < mask.mean() < 0.6 and not mask[205, 234]
     validate_image(img, mask)
     assert json.loads(pathlib.Path(r["scene"]).read_text())["calibrated"] is False
-    try:  # the camera helper, when present, must agree
-        from atmos_jax._camera import camera_from_dict
-    except ImportError:
-        return
-    c = camera_from_dict(cam)
+    import atmos_jax  # the camera helper must agree
+
+    c = atmos_jax.camera_from_dict(cam)
     cols, rows, *_ = c.project(sun[None, :])
     np.testing.assert_allclose([float(cols[0]), float(rows[0])], (234.25, 205.25), atol=1.0)

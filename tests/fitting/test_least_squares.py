@@ -6,8 +6,7 @@ import optimistix as optx
 import pytest
 
 import fitting._least_squares as lsq
-from fitting._api import fit_image
-from fitting._observation import NoiseModel
+from fitting import NoiseModel, fit_image
 
 from ._synthetic import BUDGET, noisy_sky, scene, fit_model, truth_params
 
@@ -60,12 +59,11 @@ def test_c_and_K_free_reports_degeneracy():
     from fitting._parameters import DEFAULT_FIXED, FreeParameters
 
     import atmos_jax as aj
-    from atmos_jax._camera import camera_from_dict
 
     from ._synthetic import CAMERAS
 
     sky = noisy_sky("fisheye", 5)
-    cam = camera_from_dict(CAMERAS["fisheye"])
+    cam = aj.camera_from_dict(CAMERAS["fisheye"])
     obs, info = image_observation(sky.pixels, np.asarray(cam.directions()), np.asarray(aj.sun_direction(50.0, 135.0)),
                                   usable=np.ones(sky.shape, bool), camera_valid=np.asarray(cam.valid_mask()),
                                   max_pixels=BUDGET)

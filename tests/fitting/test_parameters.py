@@ -60,3 +60,13 @@ def test_random_starts_inside_the_central_box():
     assert starts.shape == (5, 2)
     assert np.all(np.abs(starts) < 5)
     assert fp.at_bound(jnp.array([20.0, 0.0])) == ["c"]
+
+
+def test_parameter_names_are_the_params_fields():
+    """One name per quantity: fitting's names are atmos_jax's PARAMETER_NAMES plus aerosol_ssa (alias ssa)."""
+    import atmos_jax
+
+    from fitting._parameters import PARAMETER_ORDER
+
+    assert PARAMETER_ORDER == (*atmos_jax.PARAMETER_NAMES, "aerosol_ssa")
+    assert parse_free("c,ssa") == ("c", "aerosol_ssa")

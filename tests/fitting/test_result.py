@@ -4,9 +4,8 @@ import json
 
 import numpy as np
 
-from fitting._api import fit_image
-from fitting._observation import NoiseModel
-from fitting._result import to_jsonable, write_json
+from fitting import NoiseModel, fit_image, write_json
+from fitting._files import to_jsonable
 
 from ._synthetic import BUDGET, fit_model, noisy_sky, scene
 

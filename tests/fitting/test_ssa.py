@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 
 import atmos_jax as aj
-from fitting._api import apply_ssa, fit_spectra
-from fitting._errors import InputError
+from fitting import InputError, apply_ssa, fit_spectra, model_from_name
 from fitting._io_spectra import SkySpectra
-from fitting._observation import choose_model
 from fitting._parameters import FreeParameters, aod_per_unit_c
 from fitting._scene import load_scene
 from fitting.cli import main
@@ -41,7 +39,7 @@ def _spectra():
     pp = np.arange(0.0, 80.0, 8.0)
     zen = np.concatenate([np.full(az_alm.size, SUN_ZENITH), pp])
     az = np.concatenate([az_alm, np.full(pp.size, 180.0)])
-    model = choose_model("fast").replace(spectral="spectrum", wavelengths_nm=WL)
+    model = model_from_name("fast").replace(spectral="spectrum", wavelengths_nm=WL)
     dirs = aj.direction_from_angles(np.radians(zen), np.radians(az))
     rad = np.asarray(aj.sky_radiance(dirs, aj.sun_direction(SUN_ZENITH, 180.0), aj.Params(**truth), model))
     rad = rad * aj.solar_irradiance_at(WL, 10.0)[None, :]
@@ -53,17 +51,18 @@ def _spectra():
 
 
 def test_c_coordinate_is_the_extinction_aod():
-    fp = FreeParameters.from_names("c,v,ssa")
+    fp = FreeParameters.from_names("c,v,ssa")  # the user-facing spelling ssa is aerosol_ssa
+    assert fp.names == ("c", "v", "aerosol_ssa")
     theta = fp.theta_from_values({"aod550": 0.3, "v": 3.1, "ssa": 0.8})
     vals = fp.values(theta, {"K": 0.6777})
-    p = aj.Params(c=vals["c"], v=vals["v"], aerosol_ssa=vals["ssa"])
+    p = aj.Params(c=vals["c"], v=vals["v"], aerosol_ssa=vals["aerosol_ssa"])
     assert float(aj.aerosol_optical_depth(p, 550e-9)) == pytest.approx(0.3, rel=1e-6)
-    assert float(vals["ssa"]) == pytest.approx(0.8, rel=1e-6)
+    assert float(vals["aerosol_ssa"]) == pytest.approx(0.8, rel=1e-6)
     # a fixed ssa enters the c <-> AOD map too; ssa = 1 leaves the old map unchanged
     fc = FreeParameters.from_names("c")
     t = fc.theta_from_values({"aod550": 0.3})
-    c09 = float(fc.values(t, {"v": 3.1, "ssa": 0.9})["c"])
-    c10 = float(fc.values(t, {"v": 3.1, "ssa": 1.0})["c"])
+    c09 = float(fc.values(t, {"v": 3.1, "aerosol_ssa": 0.9})["c"])
+    c10 = float(fc.values(t, {"v": 3.1, "aerosol_ssa": 1.0})["c"])
     assert c09 == pytest.approx(0.9 * c10, rel=1e-9)
     assert c10 == pytest.approx(0.3 / float(aod_per_unit_c(3.1, 0.6777)), rel=1e-9)
 
@@ -71,14 +70,15 @@ def test_c_coordinate_is_the_extinction_aod():
 def test_fit_with_ssa_fixed_at_truth_recovers_c_v_and_schema():
     sp, sc = _spectra()
     truth = _truth()
-    res = fit_spectra(sp, sc, model=choose_model("fast"), ssa=SSA)
+    res = fit_spectra(sp, sc, model=model_from_name("fast"), ssa=SSA)
     assert res.status == "converged" and res.free == ("c", "v", "g")
     for name in ("c", "v"):
         v, s = res.diagnostics.values[name], res.diagnostics.std[name]
         assert abs(v - truth[name]) < 3.5 * s, (name, v, s, truth[name])
     d = res.to_dict()
-    assert d["estimates"]["ssa"]["fixed"] is True and d["estimates"]["ssa"]["value"] == pytest.approx(SSA)
-    for name in ("c", "v", "K", "p_n", "g", "ssa"):
+    assert d["estimates"]["aerosol_ssa"]["fixed"] is True
+    assert d["estimates"]["aerosol_ssa"]["value"] == pytest.approx(SSA)
+    for name in ("c", "v", "K", "p_n", "g", "aerosol_ssa"):
         assert {"value", "std"} <= set(d["estimates"][name])
     aod550 = d["derived"]["aod"]["550"]
     assert aod550["value"] == pytest.approx(0.3, abs=3.5 * aod550["std"] + 1e-3)  # extinction AOD
@@ -88,20 +88,20 @@ def test_fit_with_ssa_fixed_at_truth_recovers_c_v_and_schema():
 
 def test_fit_with_ssa_free_recovers_ssa_within_its_error():
     sp, sc = _spectra()
-    res = fit_spectra(sp, sc, model=choose_model("fast"), free="c,v,g,ssa")
-    assert res.status == "converged" and res.free == ("c", "v", "g", "ssa")
-    v, s = res.diagnostics.values["ssa"], res.diagnostics.std["ssa"]
+    res = fit_spectra(sp, sc, model=model_from_name("fast"), free="c,v,g,ssa")
+    assert res.status == "converged" and res.free == ("c", "v", "g", "aerosol_ssa")
+    v, s = res.diagnostics.values["aerosol_ssa"], res.diagnostics.std["aerosol_ssa"]
     assert 0.0 < s < 0.2 and abs(v - SSA) < 3.0 * s, (v, s)
-    assert "fixed" not in res.to_dict()["estimates"]["ssa"]
+    assert "fixed" not in res.to_dict()["estimates"]["aerosol_ssa"]
     assert any("ssa and the AOD are both free" in w and "correlation" in w for w in res.diagnostics.warnings)
 
 
 def test_apply_ssa_option():
     assert apply_ssa(None, ("c", "v"), None) == (("c", "v"), None, None)
     free, fixed, _ = apply_ssa("free", ("c", "v"), None)
-    assert free == ("c", "v", "ssa") and fixed is None
+    assert free == ("c", "v", "aerosol_ssa") and fixed is None
     free, fixed, _ = apply_ssa(0.9, ("c", "v"), {"g": 0.7})
-    assert free == ("c", "v") and fixed == {"g": 0.7, "ssa": 0.9}
+    assert free == ("c", "v") and fixed == {"g": 0.7, "aerosol_ssa": 0.9}
     for bad in ("bogus", 1.5, 0.0, "aeronet"):
         with pytest.raises(InputError):
             apply_ssa(bad, ("c", "v"), None)

@@ -1,0 +1,86 @@
+"""Files written by fitting: ONE atomic writer, JSON without NaN, file digests.
+
+:func:`atomic_path` yields a temporary name in the target's folder and moves it
+over the target with ``os.replace`` only when the block succeeds, so a reader
+never sees a half-written ``result.json`` or figure. Images (EXR/PNG) are
+written by ``atmos_jax.write_exr`` / ``atmos_jax.write_png_srgb``, which are
+atomic themselves. JSON has no NaN: :func:`to_jsonable` writes non-finite
+numbers as ``null``.
+
+Example:
+    >>> write_json(out / "result.json", result.to_dict())     # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+
+from ._errors import InputError
+
+__all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256"]
+
+
+@contextlib.contextmanager
+def atomic_path(path, suffix: str = ".tmp"):
+    """Yield a temporary path next to ``path``; on success it replaces ``path`` (``os.replace``)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield pathlib.Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def to_jsonable(x):
+    """Plain JSON types: arrays -> lists, numpy scalars -> floats/ints, NaN/inf -> None."""
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, pathlib.Path):
+        return str(x)
+    if hasattr(x, "shape") and hasattr(x, "dtype"):  # jax arrays
+        return to_jsonable(np.asarray(x))
+    return x
+
+
+def write_json(path, data: dict) -> pathlib.Path:
+    """Write ``data`` as indented JSON atomically (:func:`atomic_path`)."""
+    path = pathlib.Path(path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(to_jsonable(data), f, indent=2, allow_nan=False)
+            f.write("\n")
+    return path
+
+
+def file_sha256(path) -> str:
+    """Hex SHA-256 of a file's bytes (InputError if unreadable)."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e.strerror or e}", "check the path and permissions") from None
+    return h.hexdigest()
