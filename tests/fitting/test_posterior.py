@@ -50,21 +50,25 @@ def test_hdf5_resume_adds_steps(tmp_path):
 
 
 def test_fit_posterior_summary_matches_least_squares(tmp_path):
-    from fitting._api import fit_image, sample_posterior
-    from fitting._observation import NoiseModel
+    from fitting import NoiseModel, fit_image, sample_posterior
 
     from ._synthetic import BUDGET, fit_model, noisy_sky, scene
 
     res = fit_image(noisy_sky("fisheye", 21), scene("fisheye"), model=fit_model(), max_pixels=BUDGET,
                     noise=NoiseModel(rel=0.02, floor_fraction=1e-6))
-    post = sample_posterior(res, n_walkers=8, n_steps=150, chain_path=tmp_path / "c.h5", progress=False)
+    sampled = sample_posterior(res, n_walkers=8, n_steps=150, chain_path=tmp_path / "c.h5", progress=False)
+    post = sampled.posterior.summary
     v = post["parameters"]["v"]
     assert v["median"] == pytest.approx(res.diagnostics.values["v"], abs=3 * res.diagnostics.std["v"])
     assert 0.3 < (v["q84"] - v["q16"]) / (2 * res.diagnostics.std["v"]) < 3.0
-    assert res.to_dict()["posterior"]["chain_file"] == "c.h5"
+    assert sampled.to_dict()["posterior"]["chain_file"] == "c.h5"
     assert post["netcdf_file"] == "c_posterior.nc"
     _, data = _read_posterior(tmp_path / "c_posterior.nc")
-    assert list(data["posterior"].data_vars) == list(res.args.free.names)
+    names = list(sampled.fit_args.free.names)
+    assert list(data["posterior"].data_vars) == names
+    # the NetCDF holds the physical values the summary (and result.posterior.samples) describe
+    flat = np.stack([data["posterior"][n].transpose("draw", "chain").values.ravel() for n in names], axis=1)
+    np.testing.assert_allclose(np.sort(flat, axis=0), np.sort(sampled.posterior.samples, axis=0), rtol=1e-12)
 
 
 def _read_posterior(path):
