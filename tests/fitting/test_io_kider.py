@@ -4,12 +4,11 @@ and the real 2013-05-27 11:45 archive against its extracted folder (skipped with
 import sys
 
 import numpy as np
+import py7zr  # the "data" extra for users, and in the "test" extra: a test install without it fails here
 import pytest
 
 from fitting._errors import InputError
 from fitting._io_kider import kider_to_csv, read_kider_scan
-
-import py7zr  # the "data" extra for users, and in the "test" extra: a test install without it fails here
 
 STAMP = "2013-05-27___11.45.00"
 # (index, file-name azimuth (counter-clockwise), elevation)
