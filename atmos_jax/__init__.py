@@ -18,21 +18,28 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "_auto": ("candidate_models", "choose_model", "reference_model", "scene_sample",),
-    "_image_io": ("auto_exposure", "encode_srgb", "OutputExistsError", "write_exr", "write_png_srgb",),
-    "_multiple": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered", "layer_altitudes", "MS_CONFIGS", "multiple_scattering_radiance", "SOSConfig", "sos_config",),
+    "_auto": ("candidate_models", "choose_model", "reference_model", "relative_cost", "scene_sample",),
+    "_image_io": ("auto_exposure", "encode_srgb", "OutputExistsError", "write_atomic", "write_exr", "write_png_srgb", "write_text_atomic",),
+    "_multiple": ("multiple_scattering_radiance",),
+    "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
+    "_sos_tables": ("atmosphere_layers", "layer_altitudes", "MS_CONFIGS", "SOSConfig", "sos_config",),
     "_skyview": ("build_skyview", "render_skyview", "skyview_radiance", "SkyViewTable",),
-    "_camera": ("camera_from_dict", "CAMERA_MODELS", "EquirectangularCamera", "FisheyeEquidistantCamera", "KannalaBrandtCamera", "PinholeCamera", "rotation_from_yaw_pitch_roll",),
+    "_camera": ("camera_from_dict", "CAMERA_MODELS", "fisheye_defaults",),
+    "_camera_frame": ("rotation_from_yaw_pitch_roll",),
+    "_camera_models": ("EquirectangularCamera", "FisheyeEquidistantCamera", "KannalaBrandtCamera", "PinholeCamera",),
     "_coefficients": ("air_refractive_index_minus_one", "angular_scattering_coefficient", "bodhaine_rayleigh_optical_depth", "concentration_from_turbidity", "k_curve", "king_factor", "mie_coefficient", "mie_unit_factor", "rayleigh_angular_coefficient", "rayleigh_coefficient", "rayleigh_sea_level_coefficient", "turbidity_from_concentration",),
-    "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
+    "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "DOBSON_UNIT", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
     "_geometry": ("angles_from_direction", "direction_from_angles", "scattering_cosine", "sun_direction",),
-    "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "radiance_along_ray", "sky_radiance_from_inscattering", "view_nodes", "ViewNodes",),
-    "_model": ("Model", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
+    "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "radiance_along_ray", "sky_radiance_from_inscattering",),
+    "_view_nodes": ("view_nodes", "ViewNodes",),
+    "_model": ("Model",),
+    "_sky": ("sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
     "_optical": ("chapman_function", "erfcx", "extinction", "optical_length", "optical_length_to_top_quadrature", "optical_length_to_top_spherical", "optical_mass",),
     "_params": ("aerosol_optical_depth", "angstrom_exponent", "PARAMETER_NAMES", "Params", "rayleigh_optical_depth", "turbidity",),
     "_phase": ("cornette_shanks_phase", "henyey_greenstein_phase", "rayleigh_phase", "rayleigh_phase_depolarized",),
     "_render": ("render", "render_directions",),
-    "_spectral": ("available_cameras", "band_edges", "band_wavelengths", "COLOR_OUTPUTS", "color_weights", "DOBSON_UNIT", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum",),
+    "_spectral": ("available_cameras", "band_edges", "band_wavelengths", "COLOR_OUTPUTS", "color_weights", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum", "xyz_to_srgb_matrix",),
+    "_usage": ("UsageError", "load_json_argument",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE) + ["__version__"]
@@ -52,18 +59,25 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real imports
-    from ._auto import candidate_models, choose_model, reference_model, scene_sample  # noqa: F401
-    from ._image_io import auto_exposure, encode_srgb, OutputExistsError, write_exr, write_png_srgb  # noqa: F401
-    from ._multiple import diffuse_radiance_homogeneous, diffuse_radiance_layered, layer_altitudes, MS_CONFIGS, multiple_scattering_radiance, SOSConfig, sos_config  # noqa: F401
+    from ._auto import candidate_models, choose_model, reference_model, relative_cost, scene_sample  # noqa: F401
+    from ._image_io import auto_exposure, encode_srgb, OutputExistsError, write_atomic, write_exr, write_png_srgb, write_text_atomic  # noqa: F401
+    from ._multiple import multiple_scattering_radiance  # noqa: F401
+    from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401
+    from ._sos_tables import atmosphere_layers, layer_altitudes, MS_CONFIGS, SOSConfig, sos_config  # noqa: F401
     from ._skyview import build_skyview, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401
-    from ._camera import camera_from_dict, CAMERA_MODELS, EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera, rotation_from_yaw_pitch_roll  # noqa: F401
+    from ._camera import camera_from_dict, CAMERA_MODELS, fisheye_defaults  # noqa: F401
+    from ._camera_frame import rotation_from_yaw_pitch_roll  # noqa: F401
+    from ._camera_models import EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera  # noqa: F401
     from ._coefficients import air_refractive_index_minus_one, angular_scattering_coefficient, bodhaine_rayleigh_optical_depth, concentration_from_turbidity, k_curve, king_factor, mie_coefficient, mie_unit_factor, rayleigh_angular_coefficient, rayleigh_coefficient, rayleigh_sea_level_coefficient, turbidity_from_concentration  # noqa: F401
-    from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401
+    from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, DOBSON_UNIT, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401
     from ._geometry import angles_from_direction, direction_from_angles, scattering_cosine, sun_direction  # noqa: F401
-    from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, radiance_along_ray, sky_radiance_from_inscattering, view_nodes, ViewNodes  # noqa: F401
-    from ._model import Model, sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401
+    from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, radiance_along_ray, sky_radiance_from_inscattering  # noqa: F401
+    from ._view_nodes import view_nodes, ViewNodes  # noqa: F401
+    from ._model import Model  # noqa: F401
+    from ._sky import sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401
     from ._optical import chapman_function, erfcx, extinction, optical_length, optical_length_to_top_quadrature, optical_length_to_top_spherical, optical_mass  # noqa: F401
     from ._params import aerosol_optical_depth, angstrom_exponent, PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity  # noqa: F401
     from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized  # noqa: F401
     from ._render import render, render_directions  # noqa: F401
-    from ._spectral import available_cameras, band_edges, band_wavelengths, COLOR_OUTPUTS, color_weights, DOBSON_UNIT, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum  # noqa: F401
+    from ._spectral import available_cameras, band_edges, band_wavelengths, COLOR_OUTPUTS, color_weights, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum, xyz_to_srgb_matrix  # noqa: F401
+    from ._usage import UsageError, load_json_argument  # noqa: F401

@@ -1,27 +1,29 @@
-"""Choosing the cheapest ``Model`` configuration a scene needs (``Model.auto``).
+"""Model choice: the cheapest ``Model`` configuration a scene needs (``choose_model``).
 
-The rule: list candidate configurations (geometry x view-node count) in order
-of a cost model calibrated on CPU timings (plane-parallel node ~ 0.6 of a
-spherical node), evaluate each on a sparse sample (at most ``max_samples``) of
-the scene's own view directions, and return the first whose maximum relative
-error against a converged reference (same physics and spectral mode, spherical
-shell, nested sun-path quadrature, 256 x 128 nodes, float64) stays below
-``safety * tolerance``. A geometry is skipped outright when its most accurate
-candidate already fails (the costliest geometry is walked without this
-check), so a low sun does not pay for every plane-parallel node count.
+The rule: the error that counts is the one of the radiance a fit compares
+with the data, judged on a sparse sample (at most ``max_samples``) of the
+scene's own view directions against a reference with all the physics
+(spherical shell, nested sun-path quadrature, 256 x 128 nodes, float64, plus a
+converged successive-orders multiple-scattering solve), after a per-channel
+exposure factor where the exposure is unknown. Two stages share the budget:
+the multiple-scattering solver (from none up a ladder of stream/mode/order
+counts) and the single-scattering quadrature (geometry x view-node count, in
+order of a cost model calibrated on CPU timings: plane-parallel node ~ 0.6 of
+a spherical node; a geometry is skipped outright when its most accurate
+candidate already fails). The chosen pair is verified once as one model.
 
 Example:
     >>> import numpy as np
     >>> from atmos_jax import Model, sun_direction, direction_from_angles
     >>> views = np.asarray(direction_from_angles(np.deg2rad([0.0, 10.0, 20.0]), 0.0))
-    >>> model, info = choose_model({"sun_dir": sun_direction(20.0, 0.0), "view_dirs": views}, 0.01)
+    >>> scene = {"sun_dir": sun_direction(20.0, 0.0), "view_dirs": views}
+    >>> model, info = choose_model(scene, 0.01, candidates=candidate_models(Model(), (2, 4)))
     >>> model.geometry, info["error_max"] < 0.01
     ('plane-parallel', True)
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import jax
@@ -29,15 +31,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._geometry import sun_direction
+from ._model import Model
 from ._params import Params
+from ._multiple import multiple_scattering_radiance
+from ._sky import sky_radiance
 
-__all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample"]
+__all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample", "MS_REFERENCE",
+           "MS_LADDER", "MAX_FACTOR"]
 
 #: Cost of one view node relative to a spherical node (measured, ``benchmarks/results/summary.md``:
 #: 512x512 RGB float32 on a 2-core CPU, plane-parallel 0.5-0.8 of spherical at 4-64 nodes; a
 #: spherical frame ~ 7 ms + 2.4 ms per node, i.e. a per-pixel overhead of ~ 3 nodes).
 _GEOMETRY_COST = {"plane-parallel": 0.6, "spherical": 1.0}
 _PER_PIXEL_OVERHEAD_NODES = 3.0
+#: The converged multiple-scattering solve of the reference (streams, layers, modes, orders, output
+#: elevations): within ~0.2 % of 12/24/24/24 streams/layers/modes/orders over the dome.
+MS_REFERENCE = "sos:16,32,16,32,91"
+#: Multiple-scattering settings tried, cheapest first (``"none"`` = single scattering only).
+MS_LADDER = ("none", "sos-fast", "sos:6,12,12,12,31", "sos", "sos:8,16,16,16,46", "sos:12,24,24,24,61")
+#: The maximum relative error may reach this multiple of the (RMS) tolerance.
+MAX_FACTOR = 5.0
 #: Node counts tried per geometry.
 NODE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32)
 
@@ -116,8 +129,6 @@ def scene_sample(scene, max_samples: int = 256, seed: int = 0):
 
 @functools.partial(jax.jit, static_argnums=3)
 def _radiance(views, sun, params, model):
-    from ._model import sky_radiance
-
     return sky_radiance(views, sun, params, model)
 
 
@@ -127,47 +138,134 @@ def _errors(value, ref):
     return float(rel.max()), float(np.sqrt(np.mean(rel[ok] ** 2))) if ok.any() else 0.0
 
 
+def _profiled(value, ref):
+    """``value`` times the per-channel factor that best matches ``ref`` in relative terms (an unknown exposure)."""
+    ok = ref > 0
+    q = np.where(ok, value / np.where(ok, ref, 1.0), 0.0)
+    factor = np.sum(q, axis=0) / np.maximum(np.sum(q * q, axis=0), 1e-300)
+    return value * factor
+
+
+@functools.partial(jax.jit, static_argnums=(4, 5))
+def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
+    wl = jnp.asarray(np.asarray(wavelengths_nm) * 1e-9, mu_view.dtype)
+    return multiple_scattering_radiance(mu_view, cos_theta, mu_sun, params, model, wl)
+
+
+def _channels(spectral, model):
+    """Band spectra (P, B) -> the model's channels (P, C) (colour weights, or the spectrum itself)."""
+    weights = model.channel_weights()
+    return spectral if weights is None else spectral @ np.asarray(weights, np.float64).T
+
+
+def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dtype, exposure_free, ladder):
+    """The cheapest multiple-scattering setting of ``ladder`` whose error, with the reference single
+    scattering, stays under ``budget`` (rms) and ``MAX_FACTOR * budget`` (max) against the reference total."""
+    bands = tuple(base.band_wavelengths_nm)
+    mu_v, cos_t = views[:, 2], np.clip(views @ sun, -1.0, 1.0)
+    with jax.enable_x64(True):
+        ms_ref = _channels(np.asarray(_diffuse(jnp.asarray(mu_v), jnp.asarray(cos_t), jnp.asarray(sun[2]),
+                                               params.astype(jnp.float64),
+                                               base.replace(multiple_scattering=MS_REFERENCE), bands)), base)
+    total = single_ref + ms_ref
+    tried, chosen = [], None
+    for name in ladder:
+        if name == "none":
+            value = single_ref
+        else:
+            ms = _diffuse(jnp.asarray(mu_v, dtype), jnp.asarray(cos_t, dtype), jnp.asarray(sun[2], dtype),
+                          params.astype(dtype), base.replace(multiple_scattering=name), bands)
+            value = single_ref + _channels(np.asarray(ms, np.float64), base)
+        emax, erms = _errors(_profiled(value, total) if exposure_free else value, total)
+        rec = dict(multiple_scattering=name, error_max=emax, error_rms=erms)
+        tried.append(rec)
+        if erms <= budget and emax <= MAX_FACTOR * budget:
+            chosen = rec
+            break
+    ok = chosen is not None
+    if not ok:
+        chosen = min(tried, key=lambda r: r["error_rms"])
+    return chosen, tried, total, ok
+
+
 def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int = 256, safety: float = 0.8,
-                 dtype=jnp.float32, candidates=None, reference=None):
+                 dtype=jnp.float32, candidates=None, reference=None, multiple_scattering: str = "auto",
+                 multiple_scattering_share: float = 0.5):
     """The cheapest configuration whose error on the scene's sample stays under ``tolerance``.
 
+    The error is that of the radiance a fit compares with the data: relative to a
+    reference with all the physics (spherical shell, nested sun-path quadrature,
+    256 x 128 view/sun nodes, float64, plus the converged successive-orders solve
+    :data:`MS_REFERENCE` for light scattered more than once and reflected by the
+    ground), in the model's own channels, after a per-channel exposure factor
+    when the scene's ``exposure_free`` is true (an uncalibrated photo), on the
+    scene's sampled directions. A configuration meets ``tolerance`` when its RMS
+    relative error stays under ``tolerance`` and its maximum under
+    :data:`MAX_FACTOR` x ``tolerance`` (a least-squares fit is biased by the RMS
+    misfit; the maximum bounds what a few pixels near the horizon may carry).
+
+    Two stages share the budget ``safety * tolerance``: the single-scattering
+    quadrature (geometry, view nodes; its maximum relative error below
+    ``(1 - share) * safety * tolerance``, cheapest by :func:`relative_cost`)
+    with the reference multiple scattering added, and then the multiple-scattering
+    solver (``multiple_scattering="auto"``: the first of :data:`MS_LADDER`, from
+    ``"none"`` up, whose error with the reference single scattering stays under
+    ``share * safety * tolerance``). The chosen pair is then verified once, as one
+    model, against the reference (``info["error_max"]``, ``["error_rms"]``).
+
     Args:
-        scene: see :func:`scene_sample` (sun, view directions or camera, optional params).
-        tolerance: allowed maximum relative error per channel over the sample.
+        scene: see :func:`scene_sample` (sun, view directions or camera, optional params;
+            ``exposure_free``: judge after a per-channel exposure factor).
+        tolerance: allowed RMS relative error (the maximum may reach ``MAX_FACTOR`` times it).
         base: the physics to keep (spectral mode, phase functions, ozone ...);
-            only ``geometry``, ``nodes`` (and ``sun_path="chapman"``) are chosen.
+            ``geometry``, ``nodes`` (``sun_path="chapman"``) and, unless ``multiple_scattering="keep"``,
+            ``multiple_scattering`` are chosen.
         max_samples: directions evaluated (the reference costs ~ 256 x 128 nodes each).
-        safety: a candidate must reach ``safety * tolerance`` on the sample, a
-            margin for the directions not sampled.
+        safety: margin for the directions not sampled.
         dtype: the dtype the scene will be rendered in (float32 rounding counts).
-        candidates: override the candidate list (any order; sorted by cost).
-        reference: override the reference model.
+        candidates: override the single-scattering candidate list (any order; sorted by cost).
+        reference: override the single-scattering reference model.
+        multiple_scattering: ``"auto"`` (choose from :data:`MS_LADDER`), ``"auto-on"`` (the same
+            without ``"none"``), ``"keep"`` (``base``'s setting, judged), or a tuple of settings to try.
+        multiple_scattering_share: the share of the budget given to the multiple-scattering stage.
 
     Returns:
-        ``(model, info)`` with ``info = dict(error_max, error_rms, relative_cost,
-        ok, n_samples, reference, candidates=[dict(model=..., error_max=...,
-        error_rms=..., relative_cost=...) evaluated, cheapest first])``.
-        ``ok`` is False when no candidate met the tolerance; the most accurate
-        one is returned then.
+        ``(model, info)`` with ``info = dict(error_max, error_rms, ok, tolerance, n_samples,
+        exposure_free, reference, rule, single_scattering_error=dict(error_max, error_rms),
+        candidates=[dict(model=..., error_max=..., error_rms=..., relative_cost=...) of the
+        single-scattering stage, cheapest first], multiple_scattering=dict(chosen, reference,
+        error_max, error_rms, candidates=[...]))``. ``ok`` is False when the verified model misses
+        the tolerance; the most accurate candidates are returned then.
     """
-    from ._model import Model
-
     base = Model() if base is None else base
     sun, views, params = scene_sample(scene, max_samples)
-    ref_model = reference_model(base) if reference is None else reference
+    exposure_free = bool(_get(scene, "exposure_free", default=False))
+    if multiple_scattering == "keep":
+        ladder = (base.multiple_scattering,)
+    elif multiple_scattering in ("auto", "auto-on"):
+        ladder = MS_LADDER if multiple_scattering == "auto" else tuple(m for m in MS_LADDER if m != "none")
+    else:
+        ladder = tuple(multiple_scattering)
+    single = base.replace(multiple_scattering="none")
+    ref_model = reference_model(single) if reference is None else reference.replace(multiple_scattering="none")
     with jax.enable_x64(True):
         p64 = params.astype(jnp.float64)
-        ref = np.asarray(_radiance(jnp.asarray(views, jnp.float64), jnp.asarray(sun, jnp.float64), p64, ref_model),
-                         np.float64)
-    cands = sorted(candidate_models(base) if candidates is None else list(candidates), key=relative_cost)
-    v_d = jnp.asarray(views, dtype)
-    s_d = jnp.asarray(sun, dtype)
-    p_d = params.astype(dtype)
+        single_ref = np.asarray(_radiance(jnp.asarray(views, jnp.float64), jnp.asarray(sun, jnp.float64), p64,
+                                          ref_model), np.float64)
+    budget = safety * tolerance
+    ms_budget = multiple_scattering_share * budget
+    ss_budget = budget - ms_budget
+    ms_chosen, ms_tried, total, _ = _multiple_scattering_stage(sun, views, params, single, single_ref, ms_budget,
+                                                               dtype, exposure_free, ladder)
+    ms_extra = total - single_ref  # the reference multiple scattering, added to every single-scattering candidate
+    cands = sorted(candidate_models(single) if candidates is None else
+                   [c.replace(multiple_scattering="none") for c in candidates], key=relative_cost)
+    v_d, s_d, p_d = jnp.asarray(views, dtype), jnp.asarray(sun, dtype), params.astype(dtype)
     tried, failed_geometries = [], set()
 
     def evaluate(m):
-        val = np.asarray(_radiance(v_d, s_d, p_d, m), np.float64)
-        emax, erms = _errors(val, ref)
+        val = np.asarray(_radiance(v_d, s_d, p_d, m), np.float64) + ms_extra
+        emax, erms = _errors(_profiled(val, total) if exposure_free else val, total)
         rec = dict(model=m, error_max=emax, error_rms=erms, relative_cost=relative_cost(m))
         tried.append(rec)
         return rec
@@ -176,31 +274,40 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     geoms = sorted({m.geometry for m in cands}, key=lambda g: _GEOMETRY_COST[g])
     for geom in geoms[:-1]:  # the costliest geometry is walked anyway
         best = max((m for m in cands if m.geometry == geom), key=lambda m: m.nodes)
-        if evaluate(best)["error_max"] > safety * tolerance:
+        if evaluate(best)["error_max"] > ss_budget:
             failed_geometries.add(geom)
     chosen = None
     for m in cands:
         if m.geometry in failed_geometries:
             continue
         rec = next((r for r in tried if r["model"] == m), None) or evaluate(m)
-        if rec["error_max"] <= safety * tolerance:
+        if rec["error_max"] <= ss_budget:
             chosen = rec
             break
-    ok = chosen is not None
-    if not ok:
+    if chosen is None:
         chosen = min(tried, key=lambda r: r["error_max"])
     tried.sort(key=lambda r: r["relative_cost"])
+    model = chosen["model"].replace(multiple_scattering=ms_chosen["multiple_scattering"])
+    final = np.asarray(_radiance(v_d, s_d, p_d, model), np.float64)  # the chosen pair, verified as one model
+    emax, erms = _errors(_profiled(final, total) if exposure_free else final, total)
+    ok = erms <= tolerance and emax <= MAX_FACTOR * tolerance
     info = dict(
-        error_max=chosen["error_max"],
-        error_rms=chosen["error_rms"],
+        error_max=emax,
+        error_rms=erms,
         relative_cost=chosen["relative_cost"],
         ok=ok,
         tolerance=tolerance,
         n_samples=int(views.shape[0]),
-        reference=ref_model,
+        exposure_free=exposure_free,
+        reference=ref_model.replace(multiple_scattering=MS_REFERENCE),
+        rule=(f"cheapest configuration with rms relative error <= tolerance and max <= {MAX_FACTOR:g} x tolerance "
+              "on the sampled directions against a reference with all the physics (spherical, nested-quadrature "
+              f"256x128-node float64 single scattering + {MS_REFERENCE} multiple scattering)"
+              + (", after a per-channel exposure factor" if exposure_free else "")),
+        single_scattering_error=dict(error_max=chosen["error_max"], error_rms=chosen["error_rms"]),
         candidates=tried,
+        multiple_scattering=dict(chosen=ms_chosen["multiple_scattering"], reference=MS_REFERENCE,
+                                 error_max=ms_chosen["error_max"], error_rms=ms_chosen["error_rms"],
+                                 candidates=ms_tried),
     )
-    return chosen["model"], info
-
-
-_ = dataclasses
+    return model, info

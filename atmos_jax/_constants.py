@@ -32,6 +32,9 @@ __all__ = [
     "AEROSOL_SCALE_HEIGHT_M",
     "K_TABLE_V4",
     "K_REFERENCE_WAVELENGTH_M",
+    "DOBSON_UNIT",
+    "HORIZON_TOLERANCE",
+    "PLANE_PARALLEL_MU_MIN",
     "rgb_wavelengths",
     "wavelength_blue",
     "wavelength_green",
@@ -49,6 +52,14 @@ AEROSOL_SCALE_HEIGHT_M = 1_200.0
 #: Column of the standard atmosphere expressed as metres of sea-level air (m);
 #: P / (m_air g N_s) for 1013.25 hPa, 45 deg latitude (Bodhaine et al. 1999).
 BODHAINE_COLUMN_LENGTH_M = 8_435.0
+#: One Dobson unit, molecules per m^2: 0.01 mm of pure ozone at 273.15 K, 1 atm
+#: (1e-5 m times the Loschmidt number 2.6867e25 m^-3).
+DOBSON_UNIT = 2.6867e20
+#: Directions with a zenith cosine above -HORIZON_TOLERANCE count as sky (float32 cos(pi/2) < 0).
+HORIZON_TOLERANCE = 1e-6
+#: Smallest zenith cosine of a plane-parallel path (dimensionless): a grazing or
+#: below-horizon ray is clamped here (effectively opaque; no light in that geometry).
+PLANE_PARALLEL_MU_MIN = 1e-4
 
 
 @dataclasses.dataclass(frozen=True)

@@ -53,12 +53,12 @@ def angles_from_direction(d: Float[ArrayLike, "... 3"]) -> tuple[Float[Array, ".
     return zen, az
 
 
-def scattering_cosine(view: Float[ArrayLike, "... 3"], sun: Float[ArrayLike, "3"]) -> Float[Array, "..."]:
-    """Cosine of the scattering angle between the view direction and the sun direction.
+def scattering_cosine(view_dirs: Float[ArrayLike, "... 3"], sun_dir: Float[ArrayLike, "3"]) -> Float[Array, "..."]:
+    """Cosine of the scattering angle between view directions and the sun direction (dimensionless).
 
     ``1`` when looking straight at the sun (forward scattering).
     """
-    return jnp.clip(jnp.sum(jnp.asarray(view) * jnp.asarray(sun), axis=-1), -1.0, 1.0)
+    return jnp.clip(jnp.sum(jnp.asarray(view_dirs) * jnp.asarray(sun_dir), axis=-1), -1.0, 1.0)
 
 
 def ray_length_to_top(r0: Float[ArrayLike, "..."], mu: Float[ArrayLike, "..."], r_top: float) -> Float[Array, "..."]:

@@ -1,4 +1,4 @@
-"""Small OpenImageIO writer: linear float32 EXR and 8-bit sRGB PNG, written atomically.
+"""Image output: linear float32 EXR and 8-bit sRGB PNG (OpenImageIO), every file written atomically.
 
 Each write goes to a temporary file in the destination folder, then
 ``os.replace`` moves it into place, so a reader never sees a half-written file
@@ -6,8 +6,13 @@ and an interrupted write leaves the old file intact. Existing files are only
 replaced with ``overwrite=True``.
 
 Example:
-    >>> write_exr("sky.exr", image, {"atmos:params": "{...}"})
-    >>> write_png_srgb("sky.png", image * exposure)
+    >>> import tempfile
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> image = np.full((4, 6, 3), 0.02)
+    >>> write_exr(folder / "sky.exr", image, {"atmos:params": "{...}"}).name
+    'sky.exr'
+    >>> write_png_srgb(folder / "sky.png", image * auto_exposure(image)).name
+    'sky.png'
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_exr", "write_png_srgb", "encode_srgb", "auto_exposure", "OutputExistsError"]
+__all__ = ["write_exr", "write_png_srgb", "write_text_atomic", "write_atomic", "encode_srgb", "auto_exposure",
+           "OutputExistsError"]
 
 
 class OutputExistsError(FileExistsError):
@@ -44,14 +50,53 @@ def _as_hwc(image) -> np.ndarray:
     return arr
 
 
-def _write_atomic(path, pixels: np.ndarray, dtype_name: str, attributes: dict | None,
-                  channel_names: list[str] | None, overwrite: bool) -> Path:
+def write_atomic(path, write, *, overwrite: bool = False) -> Path:
+    """Create or replace ``path`` atomically: ``write(tmp_name)`` fills a temporary file beside it.
+
+    The temporary file lives in the destination folder (created if needed) and
+    is moved into place with ``os.replace`` only after ``write`` returns, so a
+    reader never sees a half-written file and a failed write leaves the old one
+    intact (the temporary file is removed). An existing ``path`` is replaced
+    only with ``overwrite=True``, else :class:`OutputExistsError`.
+
+    Example:
+        >>> import tempfile
+        >>> path = write_atomic(Path(tempfile.mkdtemp()) / "notes.txt", lambda name: Path(name).write_text("hello"))
+        >>> path.read_text()
+        'hello'
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise OutputExistsError(f"{path} exists")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp_name)
+        os.replace(tmp_name, path)
+    finally:
+        if os.path.exists(tmp_name):
+            os.unlink(tmp_name)
+    return path
+
+
+def write_text_atomic(path, text: str, *, overwrite: bool = False) -> Path:
+    """Write ``text`` to ``path`` atomically (:func:`write_atomic`; e.g. a JSON sidecar)."""
+
+    def write(name):
+        with open(name, "w") as handle:
+            handle.write(text)
+
+    return write_atomic(path, write, overwrite=overwrite)
+
+
+def _write_image_atomic(path, pixels: np.ndarray, dtype_name: str, attributes: dict | None,
+                        channel_names: list[str] | None, overwrite: bool) -> Path:
     import OpenImageIO as oiio
 
     path = Path(path)
     if path.exists() and not overwrite:
         raise OutputExistsError(f"{path} exists")
-    path.parent.mkdir(parents=True, exist_ok=True)
     fileformat = {".exr": "openexr", ".png": "png"}.get(path.suffix.lower(), "")
     buf = oiio.ImageBuf(np.ascontiguousarray(pixels))
     spec = buf.specmod()
@@ -59,17 +104,12 @@ def _write_atomic(path, pixels: np.ndarray, dtype_name: str, attributes: dict | 
         spec.channelnames = tuple(channel_names)
     for name, value in (attributes or {}).items():
         spec.attribute(str(name), value if isinstance(value, (int, float)) else str(value))
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        ok = buf.write(tmp_name, getattr(oiio, dtype_name), fileformat)
-        if not ok:
+
+    def write(tmp_name):
+        if not buf.write(tmp_name, getattr(oiio, dtype_name), fileformat):
             raise OSError(f"could not write {path}: {buf.geterror() or oiio.geterror()}")
-        os.replace(tmp_name, path)
-    finally:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-    return path
+
+    return write_atomic(path, write, overwrite=overwrite)
 
 
 def write_exr(path, image, attributes: dict | None = None, *, overwrite: bool = False,
@@ -84,11 +124,13 @@ def write_exr(path, image, attributes: dict | None = None, *, overwrite: bool = 
         channel_names: default R,G,B for 3 channels, Y for 1, C000... otherwise.
 
     Example:
-        >>> write_exr(tmp / "sky.exr", np.ones((4, 4, 3)), {"Software": "atmos-jax"})
+        >>> import tempfile
+        >>> write_exr(Path(tempfile.mkdtemp()) / "sky.exr", np.ones((4, 4, 3)), {"Software": "atmos-jax"}).suffix
+        '.exr'
     """
     pixels = _as_hwc(image).astype(np.float32)
     names = channel_names or _channel_names(pixels.shape[2])
-    return _write_atomic(path, pixels, "FLOAT", attributes, names, overwrite)
+    return _write_image_atomic(path, pixels, "FLOAT", attributes, names, overwrite)
 
 
 def encode_srgb(linear) -> np.ndarray:
@@ -146,4 +188,4 @@ def write_png_srgb(path, linear_image, attributes: dict | None = None, *, overwr
     if arr.shape[2] not in (1, 3, 4):
         arr = np.mean(arr, axis=2, keepdims=True)
     encoded = _srgb8_lut()[_quantize16(arr)]
-    return _write_atomic(path, encoded, "UINT8", attributes, None, overwrite)
+    return _write_image_atomic(path, encoded, "UINT8", attributes, None, overwrite)

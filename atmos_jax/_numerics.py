@@ -19,7 +19,41 @@ __all__ = [
     "safe_pow",
     "one_minus_exp_over_x",
     "tiny_for",
+    "float_array",
+    "sum_leading",
 ]
+
+
+def float_array(x: ArrayLike) -> Array:
+    """``x`` as a JAX array of floating dtype: floating inputs keep theirs (float32 stays float32
+    under x64), others (ints, bools, Python numbers) become the default float.
+
+    Example:
+        >>> float_array(2).dtype == jnp.result_type(float)
+        True
+    """
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
+
+
+def sum_leading(x: Float[Array, "n ..."]) -> Float[Array, "..."]:
+    """Sum over the leading axis by pairwise halving (elementwise adds; units of ``x``).
+
+    XLA's CPU reduction of a short middle/leading axis (``jnp.sum(x, axis=1)``
+    of a ``(B, n, P)`` array) runs about 50x slower than the same sum written
+    as ``log2(n)`` elementwise additions of contiguous halves, which fuse with
+    the producer and vectorise over the pixels.
+
+    Example:
+        >>> float(sum_leading(jnp.arange(5.0)))
+        10.0
+    """
+    while x.shape[0] > 1:
+        m = x.shape[0]
+        h = m // 2
+        y = x[:h] + x[h : 2 * h]
+        x = y if m % 2 == 0 else jnp.concatenate([y, x[2 * h :]], axis=0)
+    return x[0]
 
 
 def tiny_for(x: ArrayLike) -> float:

@@ -12,6 +12,7 @@ import numpy as np
 from jax.scipy.special import erfcx as _jax_erfcx
 from jaxtyping import Array, ArrayLike, Float
 
+from ._constants import PLANE_PARALLEL_MU_MIN
 from ._geometry import altitude_from_radius, ray_length_to_top
 from ._numerics import one_minus_exp_over_x, safe_sqrt
 
@@ -32,7 +33,6 @@ __all__ = [
 
 #: Optical lengths are capped at this many scale heights times e^50 to keep exp finite.
 MAX_OPTICAL_LENGTH_FACTOR = 1e20
-_PP_MU_MIN = 1e-4
 
 
 def extinction(beta_ex: Float[ArrayLike, "..."], s: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
@@ -211,7 +211,7 @@ def optical_length_to_top_plane_parallel(
     horizon then gives an effectively opaque path; plane-parallel geometry has
     no light there).
     """
-    mu_c = jnp.maximum(jnp.asarray(mu), _PP_MU_MIN)
+    mu_c = jnp.maximum(jnp.asarray(mu), PLANE_PARALLEL_MU_MIN)
     return scale_height * jnp.exp(-jnp.asarray(h) / scale_height) / mu_c
 
 

@@ -23,6 +23,7 @@ from ._constants import (
     RAYLEIGH_SCALE_HEIGHT_M,
     RayleighConstants,
 )
+from ._numerics import float_array
 
 __all__ = [
     "Params",
@@ -35,12 +36,6 @@ __all__ = [
 
 #: Parameters a fit may free, in canonical order.
 PARAMETER_NAMES = ("c", "v", "K", "p_n", "g")
-
-
-def _f(x) -> Array:
-    """A float array; floating inputs keep their dtype (float32 stays float32 under x64)."""
-    x = jnp.asarray(x)
-    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
 
 
 class Params(eqx.Module):
@@ -65,16 +60,16 @@ class Params(eqx.Module):
         3.0
     """
 
-    c: Float[Array, ""] = eqx.field(converter=_f, default=(0.6544 * 3.0 - 0.6510) * 1e-16)
-    v: Float[Array, ""] = eqx.field(converter=_f, default=4.0)
-    K: Float[Array, ""] = eqx.field(converter=_f, default=0.6777)
-    p_n: Float[Array, ""] = eqx.field(converter=_f, default=PHYSICAL.p_n)
-    g: Float[Array, ""] = eqx.field(converter=_f, default=0.76)
-    rayleigh_scale_height: Float[Array, ""] = eqx.field(converter=_f, default=RAYLEIGH_SCALE_HEIGHT_M)
-    aerosol_scale_height: Float[Array, ""] = eqx.field(converter=_f, default=AEROSOL_SCALE_HEIGHT_M)
-    aerosol_ssa: Float[Array, ""] = eqx.field(converter=_f, default=1.0)
-    ground_albedo: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
-    ozone_du: Float[Array, ""] = eqx.field(converter=_f, default=300.0)
+    c: Float[Array, ""] = eqx.field(converter=float_array, default=(0.6544 * 3.0 - 0.6510) * 1e-16)
+    v: Float[Array, ""] = eqx.field(converter=float_array, default=4.0)
+    K: Float[Array, ""] = eqx.field(converter=float_array, default=0.6777)
+    p_n: Float[Array, ""] = eqx.field(converter=float_array, default=PHYSICAL.p_n)
+    g: Float[Array, ""] = eqx.field(converter=float_array, default=0.76)
+    rayleigh_scale_height: Float[Array, ""] = eqx.field(converter=float_array, default=RAYLEIGH_SCALE_HEIGHT_M)
+    aerosol_scale_height: Float[Array, ""] = eqx.field(converter=float_array, default=AEROSOL_SCALE_HEIGHT_M)
+    aerosol_ssa: Float[Array, ""] = eqx.field(converter=float_array, default=1.0)
+    ground_albedo: Float[Array, ""] = eqx.field(converter=float_array, default=0.0)
+    ozone_du: Float[Array, ""] = eqx.field(converter=float_array, default=300.0)
 
     @classmethod
     def from_turbidity(cls, turbidity: float, **kwargs) -> "Params":
@@ -97,7 +92,7 @@ class Params(eqx.Module):
         """A copy with the named fields replaced."""
         new = self
         for name, value in changes.items():
-            new = eqx.tree_at(lambda p, n=name: getattr(p, n), new, _f(value))
+            new = eqx.tree_at(lambda p, n=name: getattr(p, n), new, float_array(value))
         return new
 
     def astype(self, dtype) -> "Params":

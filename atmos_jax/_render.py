@@ -1,4 +1,4 @@
-"""Chunked, jit-compiled rendering of sky radiance for a camera or a set of directions.
+"""Rendering: chunked, jit-compiled sky radiance for a camera or a set of directions.
 
 Pixels are processed in fixed-size chunks with ``jax.lax.map`` so that peak
 memory is set by ``chunk_pixels`` rather than the image size: a 4096 x 2048
@@ -16,10 +16,12 @@ differentiable with respect to ``params`` (and the camera's and sun's float
 parameters).
 
 Example:
-    >>> from atmos_jax import Params, Model, sun_direction
-    >>> cam = FisheyeEquidistantCamera(128, 128, 64.0, 64.0, 64.0)
-    >>> image = render(cam, sun_direction(50.0, 135.0), Params.from_turbidity(3.0), Model())
-    >>> image.shape        # (128, 128, model.n_channels)
+    >>> from atmos_jax import FisheyeEquidistantCamera, Model, Params, sun_direction
+    >>> cam = FisheyeEquidistantCamera(16, 16, 8.0, 8.0, 8.0)
+    >>> model = Model(geometry="plane-parallel", nodes=2)
+    >>> image = render(cam, sun_direction(50.0, 135.0), Params.from_turbidity(3.0), model)
+    >>> image.shape        # (16, 16, model.n_channels)
+    (16, 16, 3)
 """
 
 from __future__ import annotations
@@ -29,16 +31,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._constants import HORIZON_TOLERANCE
+from ._numerics import float_array
+from ._sky import sky_radiance
+
 __all__ = ["render", "render_directions"]
 
 DEFAULT_CHUNK_PIXELS = 65536
-
-
-def _sky_radiance():
-    """``atmos_jax._model.sky_radiance``, imported late (the core may load after this module)."""
-    from ._model import sky_radiance
-
-    return sky_radiance
 
 
 def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
@@ -78,18 +77,15 @@ def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, 
 
     if not skip_dark:
         return compute()
-    from ._integrate import HORIZON_TOLERANCE
-    from ._model import _float_dtype
-
     lit = seen & (view_dirs[:, 2] >= -HORIZON_TOLERANCE)
-    dark = jnp.zeros((view_dirs.shape[0], model.n_channels), _float_dtype(view_dirs))
+    dark = jnp.zeros((view_dirs.shape[0], model.n_channels), float_array(view_dirs).dtype)
     return jax.lax.cond(jnp.any(lit), compute, lambda: dark)
 
 
 @eqx.filter_jit
 def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn, skip_dark):
     width, height = camera.width, camera.height
-    dtype = jnp.result_type(camera._dtype(), sun_dir)
+    dtype = jnp.result_type(camera.dtype, sun_dir)
 
     def render_chunk(flat_index):
         rows = (flat_index // width).astype(dtype) + 0.5
@@ -118,7 +114,7 @@ def render(
     """Sky radiance seen by every pixel of ``camera``.
 
     Args:
-        camera: any camera from ``atmos_jax._camera`` (``PinholeCamera``,
+        camera: any camera of ``atmos_jax`` (``PinholeCamera``,
             ``FisheyeEquidistantCamera``, ``KannalaBrandtCamera``,
             ``EquirectangularCamera``).
         sun_dir: (3,) unit world vector toward the sun (``atmos_jax.sun_direction``).
@@ -127,7 +123,7 @@ def render(
         chunk_pixels: pixels per ``lax.map`` step; bounds peak memory.
         mask_invalid: zero pixels the camera does not see (outside a fisheye's
             image circle). Below-horizon pixels are left to ``sky_radiance``.
-        radiance_fn: stand-in for ``atmos_jax._model.sky_radiance`` with the same
+        radiance_fn: stand-in for ``atmos_jax.sky_radiance`` with the same
             signature ``(view_dirs, sun_dir, params, model) -> (..., n_channels)``
             (tests, custom models); default the package's.
 
@@ -135,10 +131,13 @@ def render(
         (height, width, n_channels) radiance in the units of ``sky_radiance``.
 
     Example:
-        >>> cam = EquirectangularCamera(4096, 2048)
-        >>> pano = render(cam, sun_direction(60.0, 200.0), params, model)   # (2048, 4096, C)
+        >>> from atmos_jax import EquirectangularCamera, Model, Params, sun_direction
+        >>> cam = EquirectangularCamera(32, 16)           # e.g. (4096, 2048) for a full panorama
+        >>> model = Model(geometry="plane-parallel", nodes=2)
+        >>> render(cam, sun_direction(60.0, 200.0), Params(), model, chunk_pixels=256).shape
+        (16, 32, 3)
     """
-    fn = _sky_radiance() if radiance_fn is None else radiance_fn
+    fn = sky_radiance if radiance_fn is None else radiance_fn
     sun_dir = jnp.asarray(sun_dir)
     return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), fn, radiance_fn is None)
 
@@ -182,9 +181,12 @@ def render_directions(
 
     Example:
         >>> dirs = jnp.array([[0.0, 0.0, 1.0], [0.0, 0.8, 0.6]])
-        >>> render_directions(dirs, sun_direction(30.0, 90.0), params, model).shape   # (2, C)
+        >>> from atmos_jax import Model, Params, sun_direction
+        >>> model = Model(geometry="plane-parallel", nodes=2)
+        >>> render_directions(dirs, sun_direction(30.0, 90.0), Params(), model).shape   # (2, C)
+        (2, 3)
     """
-    fn = _sky_radiance() if radiance_fn is None else radiance_fn
+    fn = sky_radiance if radiance_fn is None else radiance_fn
     view_dirs = jnp.asarray(view_dirs)
     if view_dirs.shape[-1:] != (3,):
         raise ValueError(f"view_dirs must have shape (..., 3), got {view_dirs.shape}")

@@ -1,4 +1,4 @@
-"""Precomputed sky-view table: single-scattered radiance on a (view zenith, relative azimuth) grid.
+"""The sky-view table: single-scattered radiance precomputed on a (view zenith, relative azimuth) grid.
 
 For a fixed sun and parameters the in-scattered radiance factors as
 
@@ -31,10 +31,13 @@ Example:
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
+
+from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
+from ._constants import HORIZON_TOLERANCE
+from ._numerics import float_array, sum_leading
+from ._view_nodes import path_lengths, view_nodes_node_major
 
 __all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview"]
 
@@ -73,28 +76,25 @@ def _sun_frame(sun_dir):
 
 def _phase_free(view_dirs, sun_dir, params, model):
     """(A_R, A_M) per direction and channel: the sums of ``inscattering_quadrature`` without phases."""
-    from ._integrate import HORIZON_TOLERANCE, _path_lengths, _sum_leading, view_nodes_node_major
-    from ._model import _coefficients, _ozone_airmass, _ozone_tau, _solar_factor
-
     dtype = view_dirs.dtype
-    wl = jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
-    sca_r, sca_m, ext_r, ext_m = _coefficients(params, model, wl)
+    wavelength_m = band_wavelengths_m(model, dtype)
+    sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
     mu_v = view_dirs[:, 2]
     cos_t = jnp.clip(view_dirs @ sun_dir, -1.0, 1.0)
     hr, hm = params.rayleigh_scale_height, params.aerosol_scale_height
     spherical = model.geometry == "spherical"
     nodes = view_nodes_node_major(mu_v, cos_t, sun_dir[2], hr, model.nodes, spherical, jnp.min(ext_r),
                                   jnp.min(ext_m), hm)
-    rho_r, rho_m, l_r, l_m = _path_lengths(nodes, mu_v, hr, hm, spherical, "chapman", model.sun_nodes)
+    rho_r, rho_m, l_r, l_m = path_lengths(nodes, mu_v, hr, hm, spherical, "chapman", model.sun_nodes)
     tau = ext_r[:, None, None] * l_r + ext_m[:, None, None] * l_m
     trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)
-    a_r = (_sum_leading((rho_r * nodes.w)[:, None, :] * trans) * sca_r[:, None]).T  # (P, B)
-    a_m = (_sum_leading((rho_m * nodes.w)[:, None, :] * trans) * sca_m[:, None]).T
-    band = jnp.ones_like(wl)
-    tau_o3 = _ozone_tau(params, model, dtype)
+    a_r = (sum_leading((rho_r * nodes.w)[:, None, :] * trans) * sca_r[:, None]).T  # (P, B)
+    a_m = (sum_leading((rho_m * nodes.w)[:, None, :] * trans) * sca_m[:, None]).T
+    band = jnp.ones_like(wavelength_m)
+    tau_o3 = ozone_tau(params, model, dtype)
     if tau_o3 is not None:
-        band = band * jnp.exp(-tau_o3 * _ozone_airmass(sun_dir[2], model.geometry))
-    solar = _solar_factor(model, dtype)
+        band = band * jnp.exp(-tau_o3 * ozone_air_mass(sun_dir[2], model.geometry))
+    solar = solar_factor(model, dtype)
     if solar is not None:
         band = band * solar
     weights = model.channel_weights()
@@ -123,9 +123,8 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int
         raise NotImplementedError("the sky-view table needs integration='quadrature'")
     if table_nodes is not None:
         model = model.replace(nodes=int(table_nodes))
-    sun_dir = jnp.asarray(sun_dir)
-    dtype = sun_dir.dtype if jnp.issubdtype(sun_dir.dtype, jnp.floating) else jnp.result_type(float)
-    sun_dir = sun_dir.astype(dtype)
+    sun_dir = float_array(sun_dir)
+    dtype = sun_dir.dtype
     params = params.astype(dtype)
     u, c = _grid(n_zenith, n_azimuth, dtype)
     e, f = _sun_frame(sun_dir)
@@ -142,8 +141,6 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int
 
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
     """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions."""
-    from ._model import _phases
-
     view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
     batch = view_dirs.shape[:-1]
     v = view_dirs.reshape(-1, 3)
@@ -164,9 +161,9 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     g00, g01, g10, g11 = both[k], both[k + 1], both[k + na], both[k + na + 1]
     a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
     cos_t = jnp.clip(v @ table.sun_dir, -1.0, 1.0)
-    pr, pm = _phases(cos_t, table.params, table.model)
+    pr, pm = phase_values(cos_t, table.params, table.model)
     out = pr[:, None] * a[:, :C] + pm[:, None] * a[:, C:]
-    out = jnp.where((mu >= -1e-6)[:, None], out, 0.0)
+    out = jnp.where((mu >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
     return out.reshape(batch + (C,))
 
 
@@ -177,5 +174,3 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azi
     table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
     return skyview_radiance(table, view_dirs)
 
-
-_ = jax

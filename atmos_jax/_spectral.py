@@ -33,6 +33,8 @@ from collections.abc import Sequence
 import numpy as np
 from jaxtyping import Float
 
+from ._constants import DOBSON_UNIT
+
 __all__ = [
     "band_edges",
     "band_wavelengths",
@@ -43,12 +45,9 @@ __all__ = [
     "earth_sun_distance_factor",
     "ozone_cross_section",
     "ozone_optical_depth",
-    "DOBSON_UNIT",
     "COLOR_OUTPUTS",
+    "xyz_to_srgb_matrix",
 ]
-
-#: One Dobson unit, molecules per m^2 (0.01 mm of pure ozone at 273.15 K, 1 atm).
-DOBSON_UNIT = 2.6867e20
 
 #: Accepted ``output`` values of :func:`color_weights`.
 COLOR_OUTPUTS = ("xyz", "linear-srgb", "camera")
@@ -150,8 +149,10 @@ def solar_spectrum(
     Returns:
         ``(n,)`` float64 array, W m-2 nm-1.
 
-    >>> solar_spectrum((550.0,))          # about 1.86 W m-2 nm-1
-    >>> solar_spectrum((440.0, 870.0), bandwidth_nm=10.0)
+    >>> round(float(solar_spectrum((550.0,))[0]), 2)          # W m-2 nm-1
+    1.86
+    >>> solar_spectrum((440.0, 870.0), bandwidth_nm=10.0).shape
+    (2,)
     """
     wl = np.asarray(_as_wavelength_tuple(wavelengths_nm))
     if kind == "flat":
@@ -182,8 +183,11 @@ def solar_irradiance_at(wavelengths_nm: Sequence[float], bandwidth_nm: float | N
     ``None`` interpolates the 1 nm table. Multiply by
     :func:`earth_sun_distance_factor` for the irradiance on a given day.
 
-    >>> e = solar_irradiance_at((440.0, 675.0, 870.0, 1020.0), 10.0)
-    >>> radiance_per_toa = radiance_abs / (e * earth_sun_distance_factor(147))
+    >>> e = solar_irradiance_at((440.0, 675.0, 870.0, 1020.0), 10.0)   # W m-2 nm-1
+    >>> e.shape
+    (4,)
+
+    then ``radiance_per_toa = radiance_abs / (e * earth_sun_distance_factor(day))``.
     """
     return solar_spectrum(wavelengths_nm, "astm-g173", bandwidth_nm)
 
@@ -197,8 +201,8 @@ def earth_sun_distance_factor(day_of_year: float | np.ndarray) -> float | np.nda
     ``day_of_year`` is 1 on January 1 (fractions allowed). About 1.035 in early
     January (perihelion) and 0.967 in early July (aphelion).
 
-    >>> earth_sun_distance_factor(3)     # 1.0350
-    >>> earth_sun_distance_factor(185)   # 0.9666
+    >>> round(earth_sun_distance_factor(3), 4), round(earth_sun_distance_factor(185), 4)
+    (1.0351, 0.9666)
     """
     g = 2.0 * np.pi * (np.asarray(day_of_year, dtype=float) - 1.0) / 365.0
     f = (
@@ -231,7 +235,8 @@ def ozone_cross_section(wavelengths_nm: Sequence[float]) -> Float[np.ndarray, " 
     depth < 1e-3 for 300 DU) is neglected: 0 is returned. Below 300 nm (Hartley
     band) it raises. Peak about 5.0e-21 cm^2 near 605 nm (Chappuis band).
 
-    >>> ozone_cross_section((600.0,))    # about 4.9e-21 cm^2
+    >>> round(float(ozone_cross_section((600.0,))[0]) * 1e21, 2)    # 1e-21 cm^2
+    4.86
     """
     wl = np.asarray(_as_wavelength_tuple(wavelengths_nm))
     if wl.min() < _OZONE_MIN_NM:
@@ -250,7 +255,8 @@ def ozone_optical_depth(wavelengths_nm: Sequence[float], column_du=300.0):
     ozone column can be fitted); a scalar column gives an ``(n,)`` result
     (array columns broadcast against the ``(n,)`` wavelengths).
 
-    >>> ozone_optical_depth((600.0,), 300.0)   # about 0.039
+    >>> round(float(ozone_optical_depth((600.0,), 300.0)[0]), 3)
+    0.039
     """
     per_du = ozone_cross_section(wavelengths_nm) * 1e-4 * DOBSON_UNIT  # m^2 * (molecules m^-2 per DU)
     if isinstance(column_du, (int, float, np.ndarray, np.floating)):
@@ -307,6 +313,17 @@ def _xyz_to_srgb() -> np.ndarray:
     import colour
 
     return np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB, dtype=float)
+
+
+def xyz_to_srgb_matrix() -> Float[np.ndarray, "3 3"]:
+    """The CIE XYZ -> linear sRGB matrix (D65, IEC 61966-2-1) of colour-science, dimensionless.
+
+    ``rgb = M @ xyz``; a fresh float64 copy.
+
+    >>> bool(abs(xyz_to_srgb_matrix()[0, 0] - 3.2406) < 1e-3)
+    True
+    """
+    return _xyz_to_srgb().copy()
 
 
 def _interpolation_matrix(samples: tuple[float, ...]) -> np.ndarray:

@@ -28,24 +28,15 @@ import sys
 import time
 from pathlib import Path
 
+from ._usage import UsageError, load_json_argument
+
+__all__ = ["main", "build_parser", "render_to_files", "UsageError"]
+
 PROG = "atmos-render"
 OUTPUT_NAMES = ("sky.exr", "sky.png", "render.json")
 DEMO = {"sun": {"zenith_deg": 50.0, "azimuth_deg": 135.0}, "turbidity": 3.0,
         "camera": {"model": "fisheye-equidistant", "width": 256, "height": 256,
                    "cx": 128.0, "cy": 128.0, "radius_px": 128.0}}
-# XYZ -> linear sRGB (IEC 61966-2-1, D65), for previews of XYZ renders.
-_XYZ_TO_SRGB = ((3.2406, -1.5372, -0.4986), (-0.9689, 1.8758, 0.0415), (0.0557, -0.2040, 1.0570))
-
-
-class UsageError(Exception):
-    """Bad input: the message is one line, ``problem; fix: remedy``."""
-
-    def __init__(self, problem: str, fix: str | None = None):
-        text = " ".join(str(problem).split())
-        if fix and "fix:" not in text:
-            text = f"{text}; fix: {' '.join(fix.split())}"
-        super().__init__(text)
-
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (no usage dump), raised as :class:`UsageError`."""
@@ -100,24 +91,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load_json(text_or_path: str, what: str):
-    path = Path(text_or_path)
-    try:
-        if not text_or_path.lstrip().startswith("{") and path.suffix.lower() == ".json":
-            if not path.is_file():
-                raise UsageError(f"{what} file {path} not found", "give an existing JSON file or inline JSON")
-            return json.loads(path.read_text())
-        return json.loads(text_or_path)
-    except json.JSONDecodeError as err:
-        raise UsageError(f"{what} is not valid JSON ({err.msg} at line {err.lineno} column {err.colno})",
-                         "check the quoting, e.g. '{\"nodes\": 16}'") from None
-
-
 def _camera_dict(args, scene: dict) -> dict:
     """The camera object: scene, then --camera-json, then single flags."""
     cam = dict(scene.get("camera") or {})
     if args.camera_json:
-        cam = _load_json(args.camera_json, "--camera-json")
+        cam = load_json_argument(args.camera_json, "--camera-json")
         if not isinstance(cam, dict):
             raise UsageError("--camera-json must be a JSON object", 'give e.g. \'{"model": "pinhole", ...}\'')
     if args.camera and args.camera != cam.get("model"):
@@ -129,12 +107,11 @@ def _camera_dict(args, scene: dict) -> dict:
             cam[field] = getattr(args, flag)
     model = cam["model"]
     if model == "fisheye-equidistant":
+        from ._camera import fisheye_defaults
+
         cam.setdefault("width", cam.get("height", 256))
         cam.setdefault("height", cam["width"])
-        if all(isinstance(cam.get(k), (int, float)) for k in ("width", "height")):
-            cam.setdefault("cx", cam["width"] / 2)
-            cam.setdefault("cy", cam["height"] / 2)
-            cam.setdefault("radius_px", min(cam["width"], cam["height"]) / 2)
+        cam = fisheye_defaults(cam)
     elif model == "pinhole":
         cam.setdefault("width", 320)
         cam.setdefault("height", 240)
@@ -193,7 +170,7 @@ def _model(model_json: str | None):
 
     if not model_json:
         return Model()
-    fields = _load_json(model_json, "--model-json")
+    fields = load_json_argument(model_json, "--model-json")
     if not isinstance(fields, dict):
         raise UsageError("--model-json must be a JSON object", 'give e.g. \'{"geometry": "plane-parallel"}\'')
     known = set(Model.__dataclass_fields__)
@@ -220,10 +197,11 @@ def _preview(image, model, exposure: float | None, valid):
     import numpy as np
 
     from ._image_io import auto_exposure
+    from ._spectral import xyz_to_srgb_matrix
 
     arr = np.asarray(image, np.float64)
     if model.spectral == "xyz":
-        arr = arr @ np.asarray(_XYZ_TO_SRGB).T
+        arr = arr @ xyz_to_srgb_matrix().T
     elif arr.shape[-1] != 3:
         arr = arr.mean(axis=-1, keepdims=True)
     scale = auto_exposure(np.maximum(arr, 0.0), valid) if exposure is None else float(exposure)
@@ -255,7 +233,7 @@ def render_to_files(out_dir, camera_dict: dict, sun_angles, params, model, *, fo
 
     from . import __version__, sun_direction
     from ._camera import camera_from_dict
-    from ._image_io import write_exr, write_png_srgb
+    from ._image_io import OutputExistsError, write_exr, write_png_srgb, write_text_atomic
     from ._render import render
 
     try:
@@ -287,26 +265,13 @@ def render_to_files(out_dir, camera_dict: dict, sun_angles, params, model, *, fo
               "atmos:sun": json.dumps(provenance["sun"])}
     write_exr(targets[0], image, header, overwrite=force, channel_names=_channel_names(model))
     write_png_srgb(targets[1], display, {"Software": header["Software"]}, overwrite=force)
-    _write_text_atomic(targets[2], json.dumps(provenance, indent=2) + "\n", overwrite=force)
+    try:
+        write_text_atomic(targets[2], json.dumps(provenance, indent=2) + "\n", overwrite=force)
+    except OutputExistsError:
+        raise UsageError(f"{targets[2]} exists (not overwritten)", "pass --force or choose another --out") from None
     log(f"{PROG}: wrote {targets[0]}, {targets[1]}, {targets[2]} "
         f"({camera.width}x{camera.height}, {image.shape[-1]} channels) in {seconds:.2f} s")
     return provenance
-
-
-def _write_text_atomic(path: Path, text: str, *, overwrite: bool):
-    import os
-    import tempfile
-
-    if path.exists() and not overwrite:
-        raise UsageError(f"{path} exists (not overwritten)", "pass --force or choose another --out")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _run(args, argv) -> int:
@@ -326,7 +291,7 @@ def _run(args, argv) -> int:
         path = Path(args.scene)
         if not path.is_file():
             raise UsageError(f"--scene {path} not found", "give the path of an existing scene JSON file")
-        scene = _load_json(str(path), "--scene")
+        scene = load_json_argument(str(path), "--scene")
         if not isinstance(scene, dict):
             raise UsageError(f"--scene {path} is not a JSON object", "see scene-format.md")
     camera = _camera_dict(args, scene)

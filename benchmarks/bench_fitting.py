@@ -23,7 +23,7 @@ import optimistix as optx
 import scipy.optimize
 
 import atmos_jax as aj
-from atmos_jax._render import render_directions
+import fitting
 
 from . import hemisphere_dirs, numpy_reference
 
@@ -34,22 +34,16 @@ NOISE = 0.01
 START = (0.15, 3.5, 0.7)  # fitting.DEFAULT_START: AOD(550), v, g
 
 
-def _aod_per_unit_c(v, K):
-    from fitting._parameters import aod_per_unit_c
-
-    return aod_per_unit_c(v, K)
-
-
-def _params(theta, base):
+def params_from_theta(theta, base):
     """theta = (log AOD(550), v, g) -> Params (c from the AOD at this v and the base K)."""
-    return base.replace(c=jnp.exp(theta[0]) / _aod_per_unit_c(theta[1], base.K), v=theta[1], g=theta[2])
+    return base.replace(c=jnp.exp(theta[0]) / fitting.aod_per_unit_c(theta[1], base.K), v=theta[1], g=theta[2])
 
 
 def residual(theta, args):
     """Module-level residual: (model - data) / sigma, flattened; the model in 2048-pixel chunks
     (as ``fitting`` does: about 3x faster Jacobians than one 16k-pixel block on this CPU)."""
     views, sun, data, sigma, base = args
-    model = render_directions(views, sun, _params(theta, base), FIT_MODEL, chunk_pixels=2048)
+    model = aj.render_directions(views, sun, params_from_theta(theta, base), FIT_MODEL, chunk_pixels=2048)
     return ((model - data) / sigma).reshape(-1)
 
 
@@ -60,7 +54,7 @@ def run(quick: bool = False) -> dict:
         views_np = hemisphere_dirs(n)
         views_np = views_np[views_np @ sun_np < np.cos(np.deg2rad(5.0))]  # sun disc / aureole masked, as in photos
         truth = aj.Params.from_turbidity(3.0, g=0.76)
-        aod_true = float(truth.c * _aod_per_unit_c(truth.v, truth.K))
+        aod_true = float(truth.c * fitting.aod_per_unit_c(truth.v, truth.K))
         theta_true = np.array([aod_true, float(truth.v), float(truth.g)])  # reported in values, not coordinates
         clean = np.asarray(aj.sky_radiance(jnp.asarray(views_np), jnp.asarray(sun_np), truth, MODEL))
         rng = np.random.default_rng(1)
@@ -92,7 +86,7 @@ def run(quick: bool = False) -> dict:
         K = float(truth.K)
 
         def fun(th):
-            c = float(np.exp(th[0]) / _aod_per_unit_c(float(th[1]), K))
+            c = float(np.exp(th[0]) / fitting.aod_per_unit_c(float(th[1]), K))
             m = numpy_reference.sky_radiance(views_np, sun_np, c, th[1], K, float(truth.p_n), th[2],
                                              nodes=MODEL.nodes, spherical=True)
             return ((m - data) / sigma).reshape(-1)

@@ -16,9 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import atmos_jax as aj
-from atmos_jax._auto import reference_model
-from atmos_jax._render import render_directions
-from atmos_jax._skyview import render_skyview
+from atmos_jax import reference_model, render_directions, render_skyview
 
 from . import hemisphere_dirs, timed
 

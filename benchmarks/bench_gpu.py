@@ -16,8 +16,7 @@ def run(quick: bool = False) -> dict:
     import numpy as np
 
     import atmos_jax as aj
-    from atmos_jax._camera import PinholeCamera
-    from atmos_jax._render import render
+    from atmos_jax import PinholeCamera, render
 
     from . import bench_fitting, timed
 

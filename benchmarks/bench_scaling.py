@@ -15,8 +15,7 @@ _CHILD = r"""
 import json, resource, sys, time
 import jax, jax.numpy as jnp
 import atmos_jax as aj
-from atmos_jax._camera import EquirectangularCamera
-from atmos_jax._render import render
+from atmos_jax import EquirectangularCamera, render
 W, H, nodes, geometry = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 cam = EquirectangularCamera(W, H)
 sun = jnp.asarray(aj.sun_direction(50.0, 135.0), jnp.float32)

@@ -30,8 +30,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
     import atmos_jax as aj
-    from atmos_jax._auto import reference_model
-    from atmos_jax._render import render_directions
+    from atmos_jax import reference_model, render_directions
 
     from .bench_forward import error_directions, errors
 

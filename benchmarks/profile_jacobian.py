@@ -6,16 +6,15 @@ On the fit-sized problem of ``bench_fitting`` (a 128x128 hemisphere, pixels
 within 5 deg of the sun dropped, free c, v, g, float64) it times, after
 compilation (median of 5): the forward model in one block and in 2048-pixel
 chunks, one JVP, ``jax.jacfwd`` (3 columns) in one block and chunked,
-``jax.jacfwd`` with the view-node clustering extinction detached from the
-parameters (an experiment: it shows how much of the Jacobian's cost is the
-tangent of the node placement), and an optimistix Levenberg-Marquardt solve
+``jax.jacfwd`` with the view-node placement held fixed under differentiation
+(``Model(differentiate_nodes=False)``: it shows how much of the Jacobian's
+cost is the tangent of the node placement), and an optimistix Levenberg-Marquardt solve
 (steps and seconds per step).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
 
 import jax
@@ -33,26 +32,6 @@ def _median_time(fn, n: int = 5) -> float:
     return float(np.median(ts))
 
 
-@contextlib.contextmanager
-def _detached_node_clustering():
-    """Temporarily detach the clustering extinction of the view nodes from the parameters."""
-    import atmos_jax._integrate as integ
-
-    original = integ.view_nodes_node_major
-
-    def detached(mu_view, cos_theta, mu_sun, height, n, spherical, ext_r=0.0, ext_m=0.0, height_m=1200.0):
-        return original(mu_view, cos_theta, mu_sun, height, n, spherical, jax.lax.stop_gradient(ext_r),
-                        jax.lax.stop_gradient(ext_m), height_m)
-
-    integ.view_nodes_node_major = detached
-    jax.clear_caches()  # jitted callees (render_directions) must be traced again with the patch
-    try:
-        yield
-    finally:
-        integ.view_nodes_node_major = original
-        jax.clear_caches()
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=128, help="hemisphere grid size (default 128)")
@@ -61,10 +40,9 @@ def main(argv=None) -> int:
     import optimistix as optx
 
     import atmos_jax as aj
-    from atmos_jax._render import render_directions
 
     from . import hemisphere_dirs
-    from .bench_fitting import MODEL, _params, residual
+    from .bench_fitting import MODEL, params_from_theta, residual
 
     sun = jnp.asarray(aj.sun_direction(50.0, 135.0))
     views = hemisphere_dirs(a.n)
@@ -73,10 +51,13 @@ def main(argv=None) -> int:
     base = aj.Params()
 
     def block(t):
-        return aj.sky_radiance(views, sun, _params(t, base), MODEL).reshape(-1)
+        return aj.sky_radiance(views, sun, params_from_theta(t, base), MODEL).reshape(-1)
 
-    def chunked(t):
-        return render_directions(views, sun, _params(t, base), MODEL, chunk_pixels=2048).reshape(-1)
+    def chunked(t, model=MODEL):
+        return aj.render_directions(views, sun, params_from_theta(t, base), model, chunk_pixels=2048).reshape(-1)
+
+    def chunked_frozen_nodes(t):  # node placement held fixed under differentiation (no clustering tangents)
+        return chunked(t, MODEL.replace(differentiate_nodes=False))
 
     tangent = jnp.asarray([1.0, 0.0, 0.0])
     rows = {
@@ -86,9 +67,8 @@ def main(argv=None) -> int:
         "jacfwd (3), one block": _median_time(lambda f=jax.jit(jax.jacfwd(block)): f(theta)),
         "jacfwd (3), chunks": _median_time(lambda f=jax.jit(jax.jacfwd(chunked)): f(theta)),
     }
-    with _detached_node_clustering():
-        rows["jacfwd (3), chunks, node clustering detached"] = _median_time(
-            lambda f=jax.jit(jax.jacfwd(chunked)): f(theta))
+    rows["jacfwd (3), chunks, node clustering detached"] = _median_time(
+        lambda f=jax.jit(jax.jacfwd(chunked_frozen_nodes)): f(theta))
     print(f"{int(views.shape[0])} pixels x 3 channels, float64, {MODEL.geometry} {MODEL.nodes} nodes")
     fwd = rows["forward, 2048-pixel chunks"]
     for name, t in rows.items():

@@ -85,7 +85,7 @@ def _fit(q, **kw):
 
 def ablation(quick: bool) -> list:
     import atmos_jax
-    from fitting._io_aeronet import find_sequence, load_aeronet_sequences
+    from fitting import find_sequence, load_aeronet_sequences
 
     q = find_sequence(load_aeronet_sequences(AERONET / ABLATION[0]), ABLATION[1])
     old = dict(model=atmos_jax.Model(nodes=8), robust="none", sun_cone_deg=5.0, channels_nm=None)
@@ -111,7 +111,7 @@ def ablation(quick: bool) -> list:
 
 
 def aeronet_all() -> list:
-    from fitting._io_aeronet import load_aeronet_sequences
+    from fitting import load_aeronet_sequences
 
     rows = []
     for f in FILES:
@@ -132,7 +132,7 @@ SSA_VARIANTS = (("ssa 1 (default)", None), ("ssa 0.9", 0.9), ("ssa free", "free"
 
 
 def ssa_variants() -> list:
-    from fitting._io_aeronet import load_aeronet_sequences
+    from fitting import load_aeronet_sequences
 
     rows = []
     seqs = [(f, q) for f in SSA_FILES for q in load_aeronet_sequences(AERONET / f) if q.inversion is not None]
@@ -169,8 +169,7 @@ def ssa_summary(rows: list) -> list:
 
 def kider() -> list:
     import atmos_jax
-    from fitting import fit_spectra
-    from fitting._io_kider import kider_to_csv
+    from fitting import fit_spectra, kider_to_csv
 
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="kider_"))
     csv_path, scene_path = kider_to_csv(KIDER, tmp)

@@ -36,8 +36,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import atmos_jax as aj  # noqa: E402
-from atmos_jax._integrate import inscattering_quadrature  # noqa: E402
-from atmos_jax._multiple import atmosphere_layers, diffuse_radiance_layered, sos_config  # noqa: E402
+from atmos_jax import inscattering_quadrature  # noqa: E402
+from atmos_jax import atmosphere_layers, diffuse_radiance_layered, sos_config  # noqa: E402
 from benchmarks._references import DISORT_CASES, load_aerosol_optics, load_coulson, load_disort  # noqa: E402
 from benchmarks._retrieval import fit_case  # noqa: E402
 
@@ -184,7 +184,7 @@ def coulson(shared, taus):
 
 
 def aj_homog(tau, mu0, mu, phi, a, cfg):
-    from atmos_jax._multiple import diffuse_radiance_homogeneous
+    from atmos_jax import diffuse_radiance_homogeneous
 
     return diffuse_radiance_homogeneous(tau, mu0, mu, phi, a, config=cfg)
 

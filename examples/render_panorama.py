@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     import atmos_jax as aj
-    from atmos_jax._image_io import auto_exposure, write_exr, write_png_srgb
+    from atmos_jax import auto_exposure, write_exr, write_png_srgb
 
     params = aj.Params.from_turbidity(a.turbidity, v=a.v)
     model = aj.Model(spectral="linear-srgb", n_bands=16, solar="astm-g173", multiple_scattering=a.multiple_scattering)

@@ -1,4 +1,4 @@
-"""Model.auto / choose_model: cheap configurations for easy scenes, accurate ones for hard scenes."""
+"""choose_model: cheap configurations for easy scenes, accurate ones for hard scenes."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +7,8 @@ import pytest
 
 import atmos_jax as aj
 from atmos_jax import Model
-from atmos_jax._auto import _radiance, candidate_models, choose_model, reference_model, relative_cost, scene_sample
+from atmos_jax import candidate_models, choose_model, reference_model, relative_cost, scene_sample
+from atmos_jax._auto import _radiance  # the jitted radiance choose_model compiles: shares its compile cache
 
 NODES = (2, 4, 8, 16)  # a short candidate list keeps the compiles few
 
@@ -37,7 +38,7 @@ def test_cost_order_and_candidates():
 
 def test_high_sun_narrow_upward_view_is_cheap():
     scene = dict(sun_zenith_deg=20.0, sun_azimuth_deg=0.0, view_dirs=_grid(np.linspace(0, 25, 6), np.arange(0, 360, 45)))
-    model, info = Model.auto(scene, 0.01, return_info=True, candidates=candidate_models(Model(), NODES))
+    model, info = choose_model(scene, 0.01, candidates=candidate_models(Model(), NODES))
     assert info["ok"]
     assert model.geometry == "plane-parallel" and model.nodes <= 4
     assert info["error_max"] <= 0.01

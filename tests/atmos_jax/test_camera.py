@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from atmos_jax._camera import (
+from atmos_jax import (
     EquirectangularCamera,
     FisheyeEquidistantCamera,
     KannalaBrandtCamera,

@@ -24,8 +24,7 @@ def test_help_subprocess_and_main(capsys):
 
 
 def test_help_does_not_import_jax_in_cli_module():
-    code = ("import sys, importlib.util, runpy; spec = importlib.util.spec_from_file_location('c', "
-            f"{cli_render.__file__!r}); m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+    code = ("import sys, atmos_jax.cli_render as m; m.build_parser(); "
             "print('jax' in sys.modules, 'OpenImageIO' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.split() == ["False", "False"]
@@ -102,7 +101,7 @@ def test_demo(tmp_path, capsys):
 
 
 def test_image_writers_atomic_and_srgb(tmp_path):
-    from atmos_jax._image_io import OutputExistsError, encode_srgb, write_exr, write_png_srgb
+    from atmos_jax import OutputExistsError, encode_srgb, write_exr, write_png_srgb
 
     np.testing.assert_allclose(encode_srgb([0.0, 0.0031308, 0.18, 1.0, 2.0]),
                                [0.0, 0.0404499, 0.4613561, 1.0, 1.0], atol=1e-6)

@@ -1,16 +1,21 @@
-"""The docstring examples of the forward model's core modules run and print what they say."""
+"""The docstring examples of every atmos_jax module run and print what they say."""
 
 import doctest
 import importlib
+import pkgutil
 
 import pytest
 
-MODULES = ["_phase", "_coefficients", "_optical", "_geometry", "_params", "_integrate", "_constants", "_numerics"]
+import atmos_jax
+
+MODULES = sorted(m.name for m in pkgutil.iter_modules(atmos_jax.__path__))
 
 
 @pytest.mark.parametrize("name", MODULES)
 def test_docstring_examples(name):
     module = importlib.import_module(f"atmos_jax.{name}")
-    failed, attempted = doctest.testmod(module, optionflags=doctest.ELLIPSIS, verbose=False)
-    assert attempted > 0 or name == "_constants"
-    assert failed == 0
+    finder = doctest.DocTestFinder()
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    for test in finder.find(module, module.__name__, globs=dict(vars(module))):
+        runner.run(test)
+    assert runner.failures == 0

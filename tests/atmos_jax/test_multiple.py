@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import atmos_jax as aj
-from atmos_jax._multiple import MS_CONFIGS, diffuse_radiance_homogeneous, multiple_scattering_radiance, sos_config
+from atmos_jax import MS_CONFIGS, diffuse_radiance_homogeneous, multiple_scattering_radiance, sos_config
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 from benchmarks._references import load_coulson  # noqa: E402

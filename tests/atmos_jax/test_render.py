@@ -6,8 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from atmos_jax._camera import EquirectangularCamera, FisheyeEquidistantCamera, PinholeCamera
-from atmos_jax._render import render, render_directions
+from atmos_jax import EquirectangularCamera, FisheyeEquidistantCamera, PinholeCamera, render, render_directions
 
 
 class StandInParams(eqx.Module):
@@ -95,7 +94,7 @@ def test_bad_arguments():
 
 
 def test_real_model_small_render():
-    model_module = pytest.importorskip("atmos_jax._model")
+    model_module = pytest.importorskip("atmos_jax")
     from atmos_jax import Params, sun_direction
 
     model = model_module.Model(geometry="plane-parallel", nodes=2)
@@ -111,7 +110,7 @@ def test_real_model_small_render():
 
 
 def test_real_model_gradient_through_render():
-    model_module = pytest.importorskip("atmos_jax._model")
+    model_module = pytest.importorskip("atmos_jax")
     from atmos_jax import Params, sun_direction
 
     model = model_module.Model(geometry="plane-parallel", nodes=2)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import atmos_jax as aj
-from atmos_jax._skyview import build_skyview, render_skyview, skyview_radiance
+from atmos_jax import build_skyview, render_skyview, skyview_radiance
 
 Z, A = np.meshgrid(np.deg2rad(np.linspace(0, 89.5, 15)), np.deg2rad(np.arange(0, 360, 20)), indexing="ij")
 VIEWS = jnp.asarray(np.asarray(aj.direction_from_angles(Z, A)).reshape(-1, 3), jnp.float32)

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from atmos_jax._spectral import (
+from atmos_jax import (
     available_cameras,
     band_edges,
     band_wavelengths,

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import atmos_jax as aj
-from atmos_jax._multiple import atmosphere_layers, diffuse_radiance_layered, sos_config
+from atmos_jax import atmosphere_layers, diffuse_radiance_layered, sos_config
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 from benchmarks._references import load_aerosol_optics, load_disort  # noqa: E402

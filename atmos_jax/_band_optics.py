@@ -1,0 +1,100 @@
+"""Per-band optics of a ``Model``: coefficients, phase values, ozone and the solar factor.
+
+The quantities every radiance path (view-ray quadrature, closed form,
+multiple scattering, the sky-view table) takes per band of
+``model.band_wavelengths_nm``, computed in one place. Wavelengths here are in
+metres (``wavelength_m``); the model's band list is in nanometres.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._coefficients import mie_coefficient, rayleigh_sea_level_coefficient
+from ._constants import DOBSON_UNIT, EARTH_RADIUS_M
+from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized
+from ._spectral import ozone_cross_section, solar_spectrum
+
+__all__ = [
+    "band_wavelengths_m",
+    "band_coefficients",
+    "phase_values",
+    "ozone_tau",
+    "ozone_air_mass",
+    "solar_factor",
+    "OZONE_LAYER_ALTITUDE_M",
+]
+
+#: Altitude of the thin ozone layer of :func:`ozone_air_mass` (m).
+OZONE_LAYER_ALTITUDE_M = 22_000.0
+
+
+def band_wavelengths_m(model, dtype) -> Float[Array, " B"]:
+    """The model's band wavelengths in metres, as a ``dtype`` array (``B = len(model.band_wavelengths_nm)``)."""
+    return jnp.asarray(np.asarray(model.band_wavelengths_nm) * 1e-9, dtype)
+
+
+def band_coefficients(params, model, wavelength_m: Float[Array, " B"]):
+    """Sea-level coefficients per band, 1/m: ``(sca_r, sca_m, ext_r, ext_m)``.
+
+    Rayleigh scattering (eqs. 7-8 with ``model.constants``; molecules do not
+    absorb, so ``ext_r = sca_r``), Mie scattering (eq. 12) and Mie extinction
+    ``sca_m / aerosol_ssa``. ``wavelength_m`` in m.
+    """
+    sca_r = rayleigh_sea_level_coefficient(wavelength_m, params.p_n, params.rayleigh_scale_height, model.constants)
+    sca_m = mie_coefficient(wavelength_m, params.c, params.v, params.K)
+    ext_m = sca_m / params.aerosol_ssa
+    return sca_r, sca_m, sca_r, ext_m
+
+
+def phase_values(cos_theta: Float[ArrayLike, "..."], params, model):
+    """(Rayleigh, aerosol) phase function values at scattering cosines ``cos_theta``, 1/sr.
+
+    Rayleigh: eq. (1) (``rayleigh_phase="seed"``) or depolarized with ``p_n``;
+    aerosol: Henyey-Greenstein, eq. (2), or Cornette-Shanks with ``g``.
+    """
+    if model.rayleigh_phase == "seed":
+        pr = rayleigh_phase(cos_theta)
+    else:
+        pr = rayleigh_phase_depolarized(cos_theta, params.p_n)
+    if model.aerosol_phase == "hg":
+        pm = henyey_greenstein_phase(cos_theta, params.g)
+    else:
+        pm = cornette_shanks_phase(cos_theta, params.g)
+    return pr, pm
+
+
+def ozone_tau(params, model, dtype) -> Float[Array, " B"] | None:
+    """Vertical ozone optical depth per band (dimensionless), or None when ``model.ozone`` is off.
+
+    ``sigma (cm^2 -> m^2) * ozone_du * DOBSON_UNIT`` (molecules/m^2 per DU).
+    """
+    if not model.ozone:
+        return None
+    sigma = jnp.asarray(ozone_cross_section(model.band_wavelengths_nm), dtype)  # cm^2
+    return sigma * 1e-4 * params.ozone_du * DOBSON_UNIT
+
+
+def ozone_air_mass(mu_sun: Float[ArrayLike, "..."], geometry: str) -> Float[Array, "..."]:
+    """Air mass (dimensionless) of a thin ozone layer at 22 km toward a sun of zenith cosine ``mu_sun``.
+
+    Spherical shell: ``(1 + x) / sqrt(mu_sun^2 + 2 x + x^2)`` with ``x = 22 km / R``;
+    plane-parallel: ``1 / mu_sun`` (``mu_sun`` clamped at 1e-4).
+    """
+    if geometry == "plane-parallel":
+        return 1.0 / jnp.maximum(mu_sun, 1e-4)
+    x = OZONE_LAYER_ALTITUDE_M / EARTH_RADIUS_M
+    return (1.0 + x) / jnp.sqrt(jnp.maximum(mu_sun * mu_sun + 2.0 * x + x * x, 1e-12))
+
+
+def solar_factor(model, dtype) -> Float[Array, " B"] | None:
+    """ASTM G173 solar irradiance per band (W m-2 nm-1 at 1 AU) for absolute spectra, else None.
+
+    Only ``spectral="spectrum", solar="astm-g173"`` multiplies the band spectra
+    here; colour outputs carry the solar spectrum in ``Model.channel_weights``.
+    """
+    if model.spectral == "spectrum" and model.solar == "astm-g173":
+        return jnp.asarray(solar_spectrum(model.band_wavelengths_nm), dtype)
+    return None

@@ -1,0 +1,228 @@
+"""The forward model's entry points: sky radiance per band and channel, and transmittance.
+
+``sky_spectral_radiance`` dispatches a ``Model`` to its single-scattering
+integrator (view-ray quadrature, eqs. 13-14, or the closed form of eq. 15's
+constant-density layers), applies ozone absorption and adds the
+multiple-scattering term; ``sky_radiance`` / ``sky_radiance_scans`` map the
+band spectra to the output channels; ``transmittance`` is the direct beam.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, Int
+
+from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
+from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, HORIZON_TOLERANCE
+from ._integrate import inscattering_plane_parallel_layers, inscattering_quadrature
+from ._model import Model
+from ._multiple import multiple_scattering_radiance
+from ._numerics import float_array
+from ._optical import optical_length_to_top_plane_parallel, optical_length_to_top_quadrature, optical_length_to_top_spherical
+from ._params import Params
+
+__all__ = ["sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance"]
+
+
+def sky_spectral_radiance(
+    view_dirs: Float[ArrayLike, "... 3"],
+    sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
+    params: Params,
+    model: Model,
+) -> Float[Array, "... B"]:
+    """Single-scattered (plus optional multiple-scattered) spectral sky radiance.
+
+    Per band of ``model.band_wavelengths_nm``, in 1/sr per unit extraterrestrial
+    irradiance (before any solar spectrum or colour weighting). ``sun_dir`` is
+    one direction (3,) or one per view direction (shaped like ``view_dirs``).
+    """
+    view_dirs = float_array(view_dirs)
+    dtype = view_dirs.dtype
+    sun_dir = jnp.asarray(sun_dir, dtype)
+    batch = view_dirs.shape[:-1]
+    v = view_dirs.reshape(-1, 3)
+    per_row = sun_dir.ndim > 1
+    if per_row:  # one sun per view direction (e.g. scans taken minutes apart)
+        if sun_dir.shape != view_dirs.shape:
+            raise ValueError(f"sun_dir must be (3,) or shaped like view_dirs {view_dirs.shape}, got {sun_dir.shape}")
+        sun_dirs = sun_dir.reshape(-1, 3)
+        if model.multiple_scattering != "none":
+            one = lambda d, s: sky_spectral_radiance(d, s, params, model)  # noqa: E731
+            return jax.vmap(one)(v, sun_dirs).reshape(batch + (len(model.band_wavelengths_nm),))
+        cos_t = jnp.clip(jnp.sum(v * sun_dirs, axis=-1), -1.0, 1.0)
+        mu_sun = sun_dirs[:, 2]
+    else:
+        cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+        mu_sun = sun_dir[2]
+    mu_sun_col = mu_sun[:, None] if per_row else mu_sun  # broadcasts against (P, B)
+    params = params.astype(dtype)
+    wavelength_m = band_wavelengths_m(model, dtype)
+    mu_v = v[:, 2]
+    sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
+    pr, pm = phase_values(cos_t, params, model)
+    if model.integration == "closed-form":
+        out = inscattering_plane_parallel_layers(
+            mu_v,
+            mu_sun_col,
+            sca_r * pr[:, None],
+            sca_m * pm[:, None],
+            ext_r,
+            ext_m,
+            params.rayleigh_scale_height,
+            params.aerosol_scale_height,
+        )
+        out = jnp.where((mu_v >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
+    else:
+        out = inscattering_quadrature(
+            mu_v,
+            cos_t,
+            mu_sun,
+            pr,
+            pm,
+            sca_r,
+            sca_m,
+            ext_r,
+            ext_m,
+            params.rayleigh_scale_height,
+            params.aerosol_scale_height,
+            n_nodes=model.nodes,
+            spherical=model.geometry == "spherical",
+            sun_path=model.sun_path,
+            n_sun=model.sun_nodes,
+            differentiate_nodes=model.differentiate_nodes,
+        )
+    tau_o3 = ozone_tau(params, model, dtype)
+    if tau_o3 is not None:
+        out = out * jnp.exp(-tau_o3 * ozone_air_mass(mu_sun_col, model.geometry))
+    if model.multiple_scattering != "none":
+        out = out + multiple_scattering_radiance(mu_v, cos_t, mu_sun, params, model, wavelength_m)
+    return out.reshape(batch + (wavelength_m.shape[0],))
+
+
+def sky_radiance(
+    view_dirs: Float[ArrayLike, "... 3"],
+    sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
+    params: Params,
+    model: Model = Model(),
+) -> Float[Array, "... C"]:
+    """Sky radiance per view direction and channel.
+
+    Args:
+        view_dirs: unit vectors the observer looks along (x east, y north, z up).
+        sun_dir: unit vector toward the sun, (3,), or one per view direction
+            (shaped like ``view_dirs``; e.g. AERONET scans minutes apart).
+        params: atmosphere parameters (a pytree; differentiate with respect to it).
+        model: the physics configuration (static).
+
+    Returns:
+        ``(..., model.n_channels)``. Units: 1/sr per unit extraterrestrial
+        irradiance (``solar="flat"``), or W m-2 sr-1 nm-1 at 1 AU for
+        ``spectral="spectrum", solar="astm-g173"``; colour outputs are the
+        band spectra weighted by ``Model.channel_weights`` (flat L = 1 gives
+        Y = 1). Directions below the horizon give 0.
+
+    Example:
+        >>> from atmos_jax import Params, sun_direction
+        >>> L = sky_radiance(jnp.array([0.0, 0.0, 1.0]), sun_direction(40.0, 180.0), Params())
+        >>> L.shape
+        (3,)
+    """
+    return _to_channels(sky_spectral_radiance(view_dirs, sun_dir, params, model), model)
+
+
+def _to_channels(spec, model: Model):
+    """Spectral samples -> output channels: solar spectrum (absolute spectra) and colour weights."""
+    solar = solar_factor(model, spec.dtype)
+    if solar is not None:
+        spec = spec * solar
+    weights = model.channel_weights()
+    if weights is None:
+        return spec
+    return spec @ jnp.asarray(weights.T, spec.dtype)
+
+
+def sky_radiance_scans(
+    view_dirs: Float[ArrayLike, "P 3"],
+    sun_dirs: Float[ArrayLike, "U 3"],
+    sun_index: Int[ArrayLike, " P"],
+    params: Params,
+    model: Model = Model(),
+) -> Float[Array, "P C"]:
+    """Sky radiance for directions observed under a few different suns (scans minutes apart).
+
+    Equal to ``sky_radiance(view_dirs, sun_dirs[sun_index], params, model)``, but the
+    multiple-scattering field is solved once per distinct sun (``U`` solves)
+    instead of once per direction. ``sun_index`` (ints in ``[0, U)``) names the
+    sun of each direction. Units as :func:`sky_radiance`.
+
+    Example:
+        >>> from atmos_jax import Params, sun_direction
+        >>> sun_dirs = jnp.stack([sun_direction(40.0, 180.0), sun_direction(41.0, 181.0)])
+        >>> L = sky_radiance_scans(jnp.array([[0.0, 0.0, 1.0], [0.0, 0.6, 0.8]]), sun_dirs, jnp.array([0, 1]), Params())
+        >>> L.shape
+        (2, 3)
+    """
+    view_dirs = float_array(view_dirs)
+    dtype = view_dirs.dtype
+    sun_dirs = jnp.asarray(sun_dirs, dtype)
+    sun_index = jnp.asarray(sun_index)
+    single = model.replace(multiple_scattering="none")
+    spec = sky_spectral_radiance(view_dirs, sun_dirs[sun_index], params, single)
+    if model.multiple_scattering != "none":
+        p = params.astype(dtype)
+        wavelength_m = band_wavelengths_m(model, dtype)
+        v = view_dirs
+
+        def per_sun(sun_dir):
+            cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+            return multiple_scattering_radiance(v[:, 2], cos_t, sun_dir[2], p, model, wavelength_m)
+
+        ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
+        spec = spec + ms[sun_index, jnp.arange(v.shape[0])]
+    return _to_channels(spec, model)
+
+
+def transmittance(
+    sun_dir: Float[ArrayLike, "3"], params: Params, model: Model = Model()
+) -> Float[Array, " C"]:
+    """Direct-beam transmittance from space to the observer, per channel (dimensionless).
+
+    ``exp(-sum_i beta_ext,i l_i)`` with eq. (6)'s optical lengths toward the sun
+    (Chapman / quadrature / plane-parallel per ``model``), times ozone when on.
+    Colour outputs return the channel-weighted mean transmittance.
+
+    Example:
+        >>> from atmos_jax import Params, sun_direction
+        >>> t = transmittance(sun_direction(0.0, 0.0), Params(c=0.0))
+        >>> bool(t[2] < t[0])  # blue is attenuated more than red
+        True
+    """
+    sun_dir = float_array(sun_dir)
+    dtype = sun_dir.dtype
+    params = params.astype(dtype)
+    wavelength_m = band_wavelengths_m(model, dtype)
+    _, _, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
+    mu_sun = jnp.asarray(sun_dir[2], dtype)
+    R = EARTH_RADIUS_M
+    hr, hm = params.rayleigh_scale_height, params.aerosol_scale_height
+    if model.geometry == "plane-parallel":
+        lr = optical_length_to_top_plane_parallel(0.0, mu_sun, hr)
+        lm = optical_length_to_top_plane_parallel(0.0, mu_sun, hm)
+    elif model.sun_path == "quadrature":
+        lr = optical_length_to_top_quadrature(R, mu_sun, hr, R, R + ATMOSPHERE_HEIGHT_M, model.sun_nodes)
+        lm = optical_length_to_top_quadrature(R, mu_sun, hm, R, R + ATMOSPHERE_HEIGHT_M, model.sun_nodes)
+    else:
+        lr = optical_length_to_top_spherical(R, mu_sun, hr, R)
+        lm = optical_length_to_top_spherical(R, mu_sun, hm, R)
+    tau = ext_r * lr + ext_m * lm
+    tau_o3 = ozone_tau(params, model, dtype)
+    if tau_o3 is not None:
+        tau = tau + tau_o3 * ozone_air_mass(mu_sun, model.geometry)
+    t = jnp.exp(-jnp.minimum(tau, 80.0))
+    weights = model.channel_weights()
+    if weights is None:
+        return t
+    w = jnp.asarray(weights, dtype)
+    return (w @ t) / jnp.sum(w, axis=1)
+

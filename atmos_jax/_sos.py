@@ -1,0 +1,314 @@
+"""The SOS kernel: successive orders of scattering in a plane-parallel layered atmosphere.
+
+The single-scattered sky stays the exact view-ray quadrature of ``_integrate``
+(sharp aureole, spherical view paths). This module computes everything else
+that reaches a ground observer: orders >= 2 of atmospheric scattering and all
+light reflected once or more by a Lambertian ground (static tables and layer
+levels: ``atmos_jax._sos_tables``; the ``Model`` hook: ``atmos_jax._multiple``).
+
+Method (scalar radiative transfer, Chandrasekhar 1950; Lenoble 1985, ch. 6):
+
+* ``n_layers`` homogeneous layers between fixed altitudes (levels equally
+  spaced in ``u = (f_R + f_A) / 2``, the mean of the column fractions of an
+  8 km Rayleigh and a 1.2 km aerosol exponential profile), each with
+  Rayleigh + aerosol optical depth from ``Params`` (``tau_R = beta_R H_R``,
+  ``tau_A = beta_M H_M / ssa``).
+* Double-Gauss quadrature, ``n_streams`` per hemisphere; Fourier azimuth modes
+  ``m < n_modes``; phase functions as Legendre series of ``L = 2 n_streams``
+  terms (Rayleigh with depolarization exactly; aerosol Henyey-Greenstein
+  ``chi_l = g^l`` or Cornette-Shanks moments), with delta-M truncation of the
+  aerosol forward peak (Wiscombe 1977: ``f = chi_L``). As in DISORT's
+  Nakajima-Tanaka (1988) correction only orders >= 2 of the scaled problem are
+  used (the exact single scattering comes from the view-ray quadrature).
+* Order 1 is integrated analytically through each layer for the
+  exponentially attenuated beam (pseudo-spherical: Chapman air mass of the
+  beam for ``geometry="spherical"``, ``1/mu0`` for plane-parallel); orders >= 2
+  assume the source linear in optical depth inside a layer (layer transport
+  as dense ``(levels x layers)`` matrices; Lambertian ground reflection of the
+  previous order's flux in mode 0). The series is closed by a geometric tail
+  ``I_n r / (1 - r)`` with ``r = |I_n| / |I_(n-1)|`` per band and mode.
+* The ground-level diffuse radiance of orders >= 2 is obtained by
+  source-function integration on ``n_out`` fixed view elevations
+  (uniform in elevation, horizon to zenith), then linearly interpolated to each
+  requested view elevation and summed over ``cos(m phi)``.
+
+Assumptions / limits: scalar (no polarization: the Coulson tables include it,
+costing up to ~1-2 % for Rayleigh at tau 0.25); plane-parallel diffuse field
+(the view-ray path curvature is ignored for orders >= 2; the sun beam is
+pseudo-spherical); the level altitudes assume the nominal 8 km / 1.2 km scale
+heights (other heights are integrated correctly but less finely);
+``density="constant"`` is treated as the exponential profile of equal column;
+ozone multiplies the result by the sun-path ozone transmittance. The sun below
+the horizon fades the term linearly to 0 at ``mu0 = -0.02``.
+
+Cost per band: ``O(K M N n (n + L))`` for the field (``K`` orders, ``M`` modes, ``N``
+streams, ``n`` layers) plus ``O(M)`` per pixel; timings in ``benchmarks/results/validation.md``.
+
+Example:
+    >>> import jax.numpy as jnp
+    >>> from atmos_jax import sos_config
+    >>> ss, ms = diffuse_radiance_homogeneous(0.1, 0.6, jnp.array([1.0]), jnp.array([0.0]), config=sos_config("sos-fast"))
+    >>> bool(ms[0] > 0)
+    True
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._numerics import one_minus_exp_over_x, safe_div, safe_sqrt
+from ._sos_tables import MS_CONFIGS, SOSConfig, norm_legendre_jnp, sos_tables
+
+__all__ = ["diffuse_radiance_layered", "diffuse_radiance_homogeneous"]
+
+
+def _h_exp(a, b):
+    """``(exp(-b) - exp(-a)) / (a - b)`` for ``a, b >= 0``, smooth at ``a = b``."""
+    d = a - b
+    small = jnp.abs(d) < 1e-2
+    ds = jnp.where(small, 1.0, d)
+    far = (jnp.exp(-b) - jnp.exp(-a)) / ds
+    near = jnp.exp(-0.5 * (a + b)) * (1.0 + d * d / 24.0)
+    return jnp.where(small, near, far)
+
+
+def _transport_matrices(T, mu):
+    """Layer-to-level transmissions. T: (B, n+1) cumulative optical depth; mu: (S,) > 0.
+
+    Returns D (B, S, n+1, n): ``exp(-(T_k - T_j)/mu)`` for ``k >= j`` (layer j ends at level j),
+    U (B, S, n+1, n): ``exp(-(T_(j-1) - T_k)/mu)`` for ``k <= j - 1``, G (B, S, n+1): to the ground.
+    """
+    n = T.shape[-1] - 1
+    k = np.arange(n + 1)[:, None]
+    j = np.arange(1, n + 1)[None, :]
+    inv = 1.0 / mu[None, :, None, None]
+    dd = T[:, None, :, None] - T[:, None, None, 1:]  # T_k - T_j
+    du = T[:, None, None, :-1] - T[:, None, :, None]  # T_(j-1) - T_k
+    D = jnp.where(k >= j, jnp.exp(-jnp.maximum(dd, 0.0) * inv), 0.0)
+    U = jnp.where(k <= j - 1, jnp.exp(-jnp.maximum(du, 0.0) * inv), 0.0)
+    G = jnp.exp(-jnp.maximum(T[:, None, -1:] - T[:, None, :], 0.0) / mu[None, :, None])
+    return D, U, G
+
+
+def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
+    """Fourier components of the orders >= 2 downward radiance at the ground.
+
+    Args:
+        dtau: (B, n) scaled layer optical depths, top to ground.
+        Y: (B, n, L) ``omega' (2l+1) chi'_l`` per layer.
+        slant: (B, n+1) scaled beam optical depth from TOA to each level.
+        mu0: sun zenith cosine (scalar); albedo: Lambertian ground albedo.
+
+    Returns:
+        (B, M, n_out) ``I^m`` on the output elevations, 1/sr per unit normal irradiance.
+    """
+    t = sos_tables(cfg)
+    dtype = dtau.dtype
+    N, M = cfg.n_streams, cfg.n_modes
+    L = 2 * N
+    mu = jnp.asarray(t["mu"], dtype)
+    ws = jnp.asarray(t["ws"], dtype)
+    lam = jnp.asarray(t["lam_s"], dtype)  # (M, L, 2N)
+    lam_o = jnp.asarray(t["lam_out"], dtype)  # (M, L, O)
+    mu_o = jnp.asarray(t["mu_out"], dtype)
+    mfac = jnp.asarray(t["m_factor"], dtype)
+    B, n = dtau.shape
+    T = jnp.concatenate([jnp.zeros((B, 1), dtype), jnp.cumsum(dtau, axis=1)], axis=1)
+    D, U, G = _transport_matrices(T, mu)
+    x = dtau[:, None, :] / mu[None, :, None]  # (B, N, n)
+    om = one_minus_exp_over_x(x)
+    ex = jnp.exp(-x)
+    alpha, beta = om - ex, 1.0 - om
+
+    # ---- order 1: exponential beam source integrated exactly through each layer
+    lam0 = norm_legendre_jnp(mu0, M, L)  # (M, L)
+    Q = jnp.einsum("bjl,mli,ml->bmji", Y, lam, lam0) * (mfac[None, :, None, None] / (4.0 * jnp.pi))
+    att = jnp.exp(-slant[:, :-1])  # (B, n) beam at each layer top
+    bb = (slant[:, 1:] - slant[:, :-1])[:, None, :]  # (B, 1, n)
+    cd = Q[..., :N] * (att[:, None, :, None] * jnp.swapaxes(x * _h_exp(x, bb), 1, 2)[:, None])
+    cu = Q[..., N:] * (att[:, None, :, None] * jnp.swapaxes(x * one_minus_exp_over_x(x + bb), 1, 2)[:, None])
+    flux0 = jnp.maximum(mu0, 0.0) * jnp.exp(-slant[:, -1])  # direct irradiance on the ground
+    mode0 = (np.arange(M) == 0).astype(np.float64)
+
+    def transport(cd, cu, ground):
+        # cd, cu: (B, M, n, N) layer contributions; ground: (B, M) upward ground radiance
+        down = jnp.einsum("bikj,bmji->bmki", D, cd)
+        up = jnp.einsum("bikj,bmji->bmki", U, cu) + ground[:, :, None, None] * jnp.swapaxes(G, 1, 2)[:, None]
+        return jnp.concatenate([down, up], axis=-1)  # (B, M, n+1, 2N)
+
+    I1 = transport(cd, cu, (albedo / jnp.pi) * flux0[:, None] * mode0[None, :])
+
+    def sources(field, lam_dirs):
+        c = jnp.einsum("i,mli,bmki->bmkl", ws, lam, field)  # Legendre moments at levels
+        top = 0.5 * jnp.einsum("bjl,mlo,bmjl->bmjo", Y, lam_dirs, c[:, :, :-1])
+        bot = 0.5 * jnp.einsum("bjl,mlo,bmjl->bmjo", Y, lam_dirs, c[:, :, 1:])
+        return top, bot
+
+    a_t, b_t = jnp.swapaxes(alpha, 1, 2)[:, None], jnp.swapaxes(beta, 1, 2)[:, None]  # (B,1,n,N)
+    wmu = jnp.asarray(t["w"] * t["mu"], dtype)
+
+    def step(carry, _):
+        total, prev, norm_prev = carry
+        top, bot = sources(prev, lam)
+        cd = a_t * top[..., :N] + b_t * bot[..., :N]
+        cu = b_t * top[..., N:] + a_t * bot[..., N:]
+        flux = 2.0 * jnp.einsum("i,bi->b", wmu, prev[:, 0, -1, :N])  # (A/pi) 2 pi sum w mu I
+        new = transport(cd, cu, albedo * flux[:, None] * mode0[None, :])
+        norm = safe_sqrt(jnp.sum(new * new, axis=(2, 3)))
+        return (total + new, new, norm), safe_div(norm, norm_prev, 0.0)
+
+    norm1 = safe_sqrt(jnp.sum(I1 * I1, axis=(2, 3)))
+    (total, last, _), ratios = jax.lax.scan(step, (I1, I1, norm1), None, length=cfg.n_orders - 1)
+    if cfg.n_orders > 1:
+        r = jnp.clip(ratios[-1], 0.0, 0.95)
+        total = total + last * (r / (1.0 - r))[:, :, None, None]
+
+    # ---- source-function integration of orders >= 2 onto the output elevations (ground level)
+    top, bot = sources(total, lam_o)  # (B, M, n, O)
+    xo = dtau[:, None, :] / mu_o[None, :, None]  # (B, O, n)
+    omo = one_minus_exp_over_x(xo)
+    ao, bo = omo - jnp.exp(-xo), 1.0 - omo
+    trans = jnp.exp(-jnp.maximum(T[:, None, -1:] - T[:, None, 1:], 0.0) / mu_o[None, :, None])  # (B, O, n)
+    wt_t = jnp.swapaxes(trans * ao, 1, 2)[:, None]
+    wt_b = jnp.swapaxes(trans * bo, 1, 2)[:, None]
+    return jnp.sum(wt_t * top + wt_b * bot, axis=2)  # (B, M, O)
+
+
+def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig):
+    """Interpolate (B, M, O) to views: linear in elevation, ``sum_m I^m cos(m phi)`` -> (P, B)."""
+    t = sos_tables(cfg)
+    e = jnp.arcsin(jnp.clip(mu_v, 0.0, 1.0))
+    s = e / t["d_elev"]
+    i0 = jnp.clip(jnp.floor(s), 0, cfg.n_out - 2).astype(jnp.int32)
+    fr = jnp.clip(s - i0, 0.0, 1.0)
+    vals = Im[:, :, i0] * (1.0 - fr) + Im[:, :, i0 + 1] * fr  # (B, M, P)
+    cheb = [jnp.ones_like(cos_raz), cos_raz]
+    for _ in range(2, cfg.n_modes):
+        cheb.append(2.0 * cos_raz * cheb[-1] - cheb[-2])
+    cm = jnp.stack(cheb[: cfg.n_modes])  # (M, P)
+    return jnp.einsum("bmp,mp->pb", vals, cm)
+
+
+def _layer_optics(tau_r, tau_a, ssa_a, chi_a, gamma, cfg: SOSConfig):
+    """Delta-M scaled layer optics. tau_r, tau_a: (B, n) extinction; chi_a: (B, L+1) aerosol moments."""
+    L = 2 * cfg.n_streams
+    dtype = tau_r.dtype
+    chi_r = jnp.zeros((L,), dtype).at[0].set(1.0)
+    if L > 2:
+        chi_r = chi_r.at[2].set((1.0 - gamma) / (10.0 * (1.0 + 2.0 * gamma)))
+    f = chi_a[:, L][:, None]  # (B, 1)
+    s_a = tau_a * ssa_a
+    dtau = tau_r + tau_a - f * s_a
+    s_scaled = tau_r[..., None] * chi_r + s_a[..., None] * (chi_a[:, None, :L] - f[..., None])  # (B, n, L)
+    Y = safe_div(s_scaled, dtau[..., None], 0.0) * (2.0 * np.arange(L) + 1.0)
+    a_scaled = tau_a * (1.0 - f)  # aerosol extinction left after truncation, for the slant path
+    return dtau, Y, a_scaled
+
+
+def diffuse_radiance_layered(
+    tau_r: Float[ArrayLike, "B n"],
+    tau_a: Float[ArrayLike, "B n"],
+    ssa_a: Float[ArrayLike, "B"],
+    chi_a: Float[ArrayLike, "B L1"],
+    mu0: Float[ArrayLike, ""],
+    mu_v: Float[ArrayLike, " P"],
+    cos_raz: Float[ArrayLike, " P"],
+    albedo: Float[ArrayLike, ""] = 0.0,
+    config: SOSConfig = MS_CONFIGS["sos"],
+    rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
+    airmass_r: Float[ArrayLike, "B n1"] | None = None,
+    airmass_a: Float[ArrayLike, "B n1"] | None = None,
+) -> Float[Array, "P B"]:
+    """Orders >= 2 (and all ground-reflected) downward diffuse radiance at the ground, 1/sr per unit normal irradiance.
+
+    Args:
+        tau_r, tau_a: Rayleigh and aerosol extinction optical depth per layer (top first).
+        ssa_a: aerosol single-scattering albedo per band. chi_a: aerosol Legendre moments
+            ``chi_0 .. chi_L`` (``chi_0 = 1``, ``L = 2 n_streams``; ``chi_L`` is the delta-M fraction).
+        mu0: sun zenith cosine; mu_v: view zenith cosines (looking up); cos_raz: cosine of
+            view minus sun azimuth (0 looks toward the sun).
+        rayleigh_gamma: ``rho / (2 - rho)`` (0: classical Rayleigh).
+        airmass_r, airmass_a: beam air mass of the optical depth above each level (B, n+1);
+            ``None`` means plane-parallel ``1 / mu0``.
+
+    Example:
+        >>> import jax.numpy as jnp
+        >>> from atmos_jax import sos_config
+        >>> cfg = sos_config("sos-fast")  # 4 streams, 8 layers
+        >>> tr = jnp.full((1, 8), 0.1 / 8); ta = jnp.zeros((1, 8)); chi = jnp.zeros((1, 9)).at[:, 0].set(1.0)
+        >>> L = diffuse_radiance_layered(tr, ta, jnp.ones(1), chi, 0.5, jnp.array([1.0]), jnp.array([1.0]), config=cfg)
+        >>> L.shape
+        (1, 1)
+    """
+    tau_r = jnp.asarray(tau_r)
+    dtype = jnp.result_type(tau_r.dtype, float)
+    tau_r = tau_r.astype(dtype)
+    tau_a = jnp.asarray(tau_a, dtype)
+    ssa_a = jnp.broadcast_to(jnp.asarray(ssa_a, dtype), tau_r.shape[:1])[:, None]
+    chi_a = jnp.asarray(chi_a, dtype)
+    mu0 = jnp.asarray(mu0, dtype)
+    dtau, Y, a_scaled = _layer_optics(tau_r, tau_a, ssa_a, chi_a, jnp.asarray(rayleigh_gamma, dtype), config)
+    zero = jnp.zeros((tau_r.shape[0], 1), dtype)
+    cum_r = jnp.concatenate([zero, jnp.cumsum(tau_r, axis=1)], axis=1)
+    cum_a = jnp.concatenate([zero, jnp.cumsum(a_scaled, axis=1)], axis=1)
+    if airmass_r is None:
+        m = 1.0 / jnp.maximum(mu0, 1e-6)
+        slant = (cum_r + cum_a) * m
+    else:
+        slant = cum_r * airmass_r + cum_a * airmass_a
+    slant = jnp.minimum(slant, 200.0)
+    Im = _sos_ground(dtau, Y, slant, jnp.clip(mu0, -1.0, 1.0), jnp.asarray(albedo, dtype), config)
+    mu_v = jnp.asarray(mu_v, dtype)
+    out = _to_directions(Im, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config)
+    return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
+
+
+def diffuse_radiance_homogeneous(
+    tau: Float[ArrayLike, ""],
+    mu0: Float[ArrayLike, ""],
+    mu_v: Float[ArrayLike, " P"],
+    phi: Float[ArrayLike, " P"],
+    albedo: Float[ArrayLike, ""] = 0.0,
+    ssa: Float[ArrayLike, ""] = 1.0,
+    config: SOSConfig = MS_CONFIGS["sos"],
+    rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
+) -> tuple[Float[Array, " P"], Float[Array, " P"]]:
+    """Sky radiance under one homogeneous plane-parallel Rayleigh layer (Coulson et al. 1960 setting).
+
+    Args:
+        tau: layer optical depth; mu0: sun zenith cosine (> 0); mu_v: view zenith cosines;
+        phi: relative azimuth (rad; 0 looks toward the sun); albedo: Lambertian; ssa: single-scattering albedo.
+
+    Returns:
+        ``(single, multiple)``, each (P,) in 1/sr per unit normal irradiance (Coulson's
+        ``I`` is ``pi`` times their sum). ``single`` is exact:
+        ``omega p(Theta) / (4 pi) * (tau/mu) h(tau/mu, tau/mu0)``.
+
+    Example:
+        >>> ss, ms = diffuse_radiance_homogeneous(0.25, 0.6, jnp.array([1.0]), jnp.array([0.0]))
+        >>> round(float(jnp.pi * (ss + ms)[0]), 3)  # scalar; Coulson/Natraj (polarized): 0.06246
+        0.063
+    """
+    dtype = jnp.result_type(jnp.asarray(tau).dtype, float)
+    n = config.n_layers
+    tau = jnp.asarray(tau, dtype)
+    mu0 = jnp.asarray(mu0, dtype)
+    mu_v = jnp.asarray(mu_v, dtype)
+    phi = jnp.asarray(phi, dtype)
+    tr = jnp.full((1, n), 1.0, dtype) * (tau / n)
+    chi = jnp.zeros((1, 2 * config.n_streams + 1), dtype).at[:, 0].set(1.0)
+    ms = diffuse_radiance_layered(
+        tr * ssa, tr * (1.0 - ssa), jnp.zeros((1,), dtype), chi, mu0, mu_v, jnp.cos(phi), albedo, config, rayleigh_gamma
+    )[:, 0]
+    # exact single scattering at the bottom of the layer
+    sv = safe_sqrt(1.0 - mu_v * mu_v)
+    s0 = safe_sqrt(1.0 - mu0 * mu0)
+    ct = mu_v * mu0 + sv * s0 * jnp.cos(phi)
+    g = rayleigh_gamma
+    p = 0.75 / (1.0 + 2.0 * g) * ((1.0 + 3.0 * g) + (1.0 - g) * ct * ct)
+    a = tau / jnp.maximum(mu_v, 1e-6)
+    ss = ssa * p / (4.0 * jnp.pi) * a * _h_exp(a, tau / mu0)
+    return ss, ms
