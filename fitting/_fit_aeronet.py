@@ -73,7 +73,7 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
     if not seqs:
         raise InputError("the AERONET file holds no complete scan sequence", "give another file")
     names = parse_free(free) if free is not None else DEFAULT_FREE_ABSOLUTE
-    base = with_multiple_scattering(model, multiple_scattering)
+    base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=True)
     keep_nm = None if channels_nm is None else {int(c) for c in channels_nm}
     scans = [_aeronet_points(q, keep_nm) for q in seqs]  # (points, view dirs, sun dirs) per sequence
     choice, choice_notes = None, []
@@ -82,7 +82,7 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         base, choice = auto_model_directions(base, np.concatenate([vd for _, vd, _ in scans]),
                                              np.concatenate([sd for _, _, sd in scans]),
                                              np.unique(np.concatenate([p["wavelength_nm"] for p, _, _ in scans])),
-                                             choice_notes)
+                                             choice_notes, multiple_scattering=ms_mode)
     out = []
     for q, (p, view_dirs, sun_dirs) in zip(seqs, scans):
         notes = choice_notes + [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; "

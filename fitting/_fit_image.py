@@ -8,8 +8,12 @@ the image once (with the scene's colour encoding) and returns an
 ``SkyImage`` is passed through :func:`load_image_inputs` first).
 
 Default free parameters of an uncalibrated photo: ``c, v`` (+ the exposure,
-profiled out): K enters only as c*K, p_n is degenerate with the exposure, and g
-is weakly constrained once the sun's aureole is masked.
+profiled out), and ``g`` when the aureole is in view (:func:`default_free_image`):
+K enters only as c*K, p_n is degenerate with the exposure, and g is weakly
+constrained once the sun's aureole is out of view. The model is chosen on the
+fitted samples themselves (``atmos_jax.choose_model``: geometry, nodes and
+multiple scattering against a reference with all the physics), judged after the
+profiled exposure.
 
 Example:
     >>> inputs = load_image_inputs("sky.exr", "scene.json")            # doctest: +SKIP
@@ -24,16 +28,48 @@ import numpy as np
 
 from ._errors import InputError
 from ._files import file_sha256
-from ._fit import DEFAULT_FREE_IMAGE, WHY_FIXED_IMAGE, fit_observation, require_float64
+from ._fit import DEFAULT_FREE_IMAGE, WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G, fit_observation, require_float64
 from ._io_image import SkyImage, read_image, read_mask, validate_image
-from ._model_choice import auto_base_model, auto_model, image_model, is_auto, model_from_name
+from ._model_choice import auto_model, image_model, is_auto, with_multiple_scattering
 from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, image_observation
 from ._parameters import parse_free
 from ._result import FitResult, ImageFit
 from ._scene import Scene, load_scene
 from ._ssa import apply_ssa
 
-__all__ = ["ImageInputs", "load_image_inputs", "fit_image"]
+__all__ = ["ImageInputs", "load_image_inputs", "fit_image", "default_free_image", "min_scattering_angle_deg",
+           "AUREOLE_DEG", "AUREOLE_MIN_SAMPLES"]
+
+#: the aerosol phase parameter g is fitted by default when at least AUREOLE_MIN_SAMPLES of the fitted
+#: samples lie within AUREOLE_DEG of the sun (outside the sun mask): the aureole's shape constrains g
+AUREOLE_DEG = 30.0
+AUREOLE_MIN_SAMPLES = 20
+
+
+def min_scattering_angle_deg(view_dirs, sun_dir) -> float:
+    """Smallest scattering angle (deg) among the fitted view directions (180 when there are none)."""
+    if len(view_dirs) == 0:
+        return 180.0
+    cos_t = np.clip(np.asarray(view_dirs, float) @ np.asarray(sun_dir, float), -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos_t.max())))
+
+
+def default_free_image(view_dirs, sun_dir):
+    """The default free set of a photo and the note that says why: (names, note).
+
+    ``c, v`` always (+ the exposure, profiled out); ``g`` too when the aureole is in view:
+    at least :data:`AUREOLE_MIN_SAMPLES` fitted samples within :data:`AUREOLE_DEG` deg of the sun.
+    K (only c*K enters), p_n (degenerate with the exposure) stay fixed.
+    """
+    cos_t = np.clip(np.asarray(view_dirs, float) @ np.asarray(sun_dir, float), -1.0, 1.0)
+    n_aureole = int(np.sum(cos_t >= np.cos(np.radians(AUREOLE_DEG))))
+    if n_aureole >= AUREOLE_MIN_SAMPLES:
+        return ("c", "v", "g"), (f"default free set c, v, g: the aureole is in view ({n_aureole} fitted samples "
+                                 f"within {AUREOLE_DEG:g} deg of the sun) and its shape constrains g; fixed: "
+                                 f"{WHY_FIXED_IMAGE_G}")
+    return DEFAULT_FREE_IMAGE, (f"default free set c, v: g fixed at its default because the aureole is not in "
+                                f"view ({n_aureole} fitted samples within {AUREOLE_DEG:g} deg of the sun, fewer "
+                                f"than {AUREOLE_MIN_SAMPLES}); fixed: {WHY_FIXED_IMAGE}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,14 +133,18 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
               noise: NoiseModel = NoiseModel(), gains: bool = False, robust: str = "none",
               robust_scale: float = 3.0, max_pixels: int = DEFAULT_MAX_PIXELS,
               sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0, fixed=None, start=None,
-              max_steps: int = 100, seed: int = 0, ssa=None, argv=None) -> FitResult:
+              max_steps: int = 100, seed: int = 0, ssa=None, multiple_scattering: str | None = "auto",
+              argv=None) -> FitResult:
     """Fit a sky photograph (uncalibrated unless the scene says ``"calibrated": true``).
 
     Args:
         image: :class:`ImageInputs` (from :func:`load_image_inputs`; then ``scene``, ``overrides``
             and ``mask`` must be None), an image file path, or a ``SkyImage``.
         scene, overrides, mask: see :func:`load_image_inputs`.
-        free: names to fit (default ``c, v``); model: ``auto|fast|accurate|JSON`` or a Model.
+        free: names to fit (default :func:`default_free_image`: ``c, v``, plus ``g`` when the aureole is in
+            view); model: ``auto|fast|accurate|JSON`` or a Model.
+        multiple_scattering: ``"auto"`` (default: chosen with ``model="auto"`` for the scene) or a fixed
+            setting (``none``, ``sos-fast``, ``sos``, ``sos:N,L,M,K``).
         noise: :class:`NoiseModel`; gains: fit one exposure per channel (white balance).
         robust: ``none``, ``huber`` or ``cauchy`` (residual scale ``robust_scale`` sigmas).
         max_pixels: pixel budget (subsampled, seeded); sun_cone_deg: masked radius around the sun.
@@ -124,21 +164,12 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
         data = image
     else:
         data = load_image_inputs(image, scene, overrides=overrides, mask=mask)
-    free = parse_free(free) if free is not None else DEFAULT_FREE_IMAGE
+    user_free = parse_free(free) if free is not None else None
     notes = []
-    if free == DEFAULT_FREE_IMAGE and ssa is None:
-        notes.append(f"default free set c, v for a photo; fixed: {WHY_FIXED_IMAGE}")
-    free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
-    if ssa_note:
-        notes.append(ssa_note)
     sc, camera, img = data.scene, data.camera, data.image
-    choice = None
-    if is_auto(model):
-        mdl, choice = auto_model(image_model(auto_base_model(), sc.color_space, sc.color_camera),
-                                 {"sun_dir": data.sun_dir, "camera": camera})
-    else:
-        base = model if not isinstance(model, str) else model_from_name(model)
-        mdl = image_model(base, sc.color_space, sc.color_camera)
+    fixed = dict(fixed or {})
+    if sc.ground_albedo is not None and "ground_albedo" not in fixed and "albedo" not in fixed:
+        fixed["ground_albedo"] = sc.ground_albedo
     calibrated = bool(sc.calibrated)
     dirs = np.asarray(camera.directions(), float)
     valid = np.asarray(camera.valid_mask(), bool)
@@ -146,16 +177,43 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
                                   noise=noise, exposure="per-channel" if gains else ("fixed" if calibrated else "global"),
                                   robust=robust, robust_scale=robust_scale, max_pixels=max_pixels,
                                   sun_cone_deg=sun_cone_deg, seed=seed)
+    view_dirs = np.asarray(obs.view_dirs)[np.asarray(obs.weight).any(axis=1)]
+    if user_free is None:
+        free, free_note = default_free_image(view_dirs, data.sun_dir)
+        if ssa is None:
+            notes.append(free_note)
+    else:
+        free = user_free
+    free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
+    if ssa_note:
+        notes.append(ssa_note)
+    base, ms_mode = with_multiple_scattering(model, multiple_scattering)
+    if "ground_albedo" in free:
+        if ms_mode == "keep" and base.multiple_scattering == "none":
+            raise InputError("the ground albedo is free but multiple scattering is off: the albedo acts only "
+                             "through multiple scattering", "drop albedo from --free, or use --model auto (the "
+                             "default) or a model with multiple_scattering")
+        ms_mode = "auto-on" if ms_mode == "auto" else ms_mode
+    choice = None
+    base = image_model(base, sc.color_space, sc.color_camera)
+    if is_auto(model):
+        scene_facts = {"sun_dir": data.sun_dir, "view_dirs": view_dirs, "exposure_free": not calibrated,
+                       "ground_albedo": float(fixed.get("ground_albedo", 0.0))}
+        mdl, choice = auto_model(base, scene_facts, multiple_scattering=ms_mode,
+                                 where="of the fitted samples")
+    else:
+        mdl = base
     notes.append("exposure profiled out in closed form (weighted linear least squares) on every residual "
                  "evaluation" if not calibrated else "calibrated photo: no exposure fitted")
     if choice is not None:
-        notes.append(f"model auto: {mdl.geometry}, {mdl.nodes} nodes; estimated max relative error "
-                     f"{choice['error_max']:.2e} on {choice['n_samples']} of the scene's directions")
+        notes.append(choice["note"])
     facts = {"image_shape": list(img.shape), "sun_cone_deg": sun_cone_deg, "scene": sc.to_dict(),
-             "color_space": sc.color_space}
+             "color_space": sc.color_space,
+             "min_scattering_angle_deg": float(min_scattering_angle_deg(view_dirs, data.sun_dir))}
     summary = ImageFit(path=img.path, sha256=img.sha256, pixels=img.pixels, camera=camera, sun_dir=data.sun_dir,
                        sky=valid & (dirs[..., 2] > 0), scene=sc)
     return fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
-                           multistart=multistart, max_steps=max_steps, fixed_reason=WHY_FIXED_IMAGE, notes=notes,
+                           multistart=multistart, max_steps=max_steps,
+                           fixed_reason=WHY_FIXED_IMAGE_G if "g" in free else WHY_FIXED_IMAGE, notes=notes,
                            observation_facts=facts, inputs=data.inputs, argv=argv, noise=noise, reweight=True,
                            model_choice=choice, image=summary)

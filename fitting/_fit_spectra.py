@@ -2,9 +2,10 @@
 
 Default free parameters: absolute / per-TOA spectra ``c, v, g`` (the absolute
 level fixes c*K; the angular shape near the sun fixes g); relative spectra ``c, v``.
-Absolute data and a model given by name get multiple scattering
-:data:`DEFAULT_MS_ABSOLUTE` (single scattering misses ~50 % of the sky at 400 nm
-but ~12 % at 870 nm, which a fit turns into a too steep spectrum).
+Multiple scattering (:data:`DEFAULT_MS_ABSOLUTE` = ``"auto"``) is chosen with the model
+for the measured directions against an all-physics reference (single scattering
+misses ~50 % of the sky at 400 nm but ~12 % at 870 nm, which a fit turns into a
+too steep spectrum); absolute data with a model given by name get ``sos-fast``.
 
 Example:
     >>> res = fit_spectra("kider/2013-05-27___11.45.00.csv", "kider/2013-05-27___11.45.00.json")   # doctest: +SKIP
@@ -28,7 +29,7 @@ __all__ = ["fit_spectra", "DEFAULT_MS_ABSOLUTE"]
 
 #: multiple scattering used for absolute spectra when the model is given by name (sos-fast: within
 #: a few % of "sos" on the Haifa fits at ~1/3 of the cost; single scattering biases alpha and AOD)
-DEFAULT_MS_ABSOLUTE = "sos-fast"
+DEFAULT_MS_ABSOLUTE = "auto"
 
 
 def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwidth_nm: float | None = None,
@@ -41,8 +42,8 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     ``bandwidth_nm``: the spectral averaging width used for the solar irradiance
     (default: scene ``bandwidth_nm`` or 10 nm). Units from ``scene.radiance_units``
     (absolute, ``per_toa_irradiance`` or ``relative``; missing = relative).
-    ``multiple_scattering``: for absolute / per-TOA data and a model given by name,
-    ``Model.multiple_scattering`` (default ``sos-fast``); None or relative data keep
+    ``multiple_scattering``: ``"auto"`` (default: chosen with ``model="auto"``; ``sos-fast`` for
+    absolute data and a model given by name) or a fixed setting; None or relative data keep
     the named model's setting.
     ``ssa``: None (fixed at 1 or ``fixed["aerosol_ssa"]``), a value in (0, 1] (fixed), or ``"free"``.
     """
@@ -64,10 +65,11 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     obs, info = spectra_observation(sp.wavelength_nm, view_dirs, sun_dirs, sp.radiance, sigma=sp.sigma,
                                     scale_per_nm=scale, noise=noise, exposure=exposure, robust=robust,
                                     robust_scale=robust_scale, sun_cone_deg=sun_cone_deg)
-    base = with_multiple_scattering(model, multiple_scattering if exposure == "fixed" else None)
+    base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=exposure == "fixed")
     choice = None
     if is_auto(model):
-        base, choice = auto_model_directions(base, view_dirs, sun_dirs, info.wavelengths_nm, notes)
+        base, choice = auto_model_directions(base, view_dirs, sun_dirs, info.wavelengths_nm, notes,
+                                             multiple_scattering=ms_mode, exposure_free=exposure != "fixed")
     mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
     notes.append(f"multiple scattering {multiple_scattering_words(mdl)}")
     if ssa_note:

@@ -54,7 +54,7 @@ class FitArgs(eqx.Module):
 
     Attributes:
         obs: the :class:`~fitting._observation.Observation` (arrays).
-        fixed: (6,) values of ``PARAMETER_ORDER`` (c, v, K, p_n, g, aerosol_ssa) used where not free
+        fixed: (7,) values of ``PARAMETER_ORDER`` (c, v, K, p_n, g, aerosol_ssa, ground_albedo) used where not free
             (c physical).
         suns: (U, 3) the distinct sun directions of the rows; sun_index: (N,) which one each row has.
         free: :class:`~fitting._parameters.FreeParameters` (static).
@@ -62,7 +62,7 @@ class FitArgs(eqx.Module):
     """
 
     obs: Observation
-    fixed: Float[Array, "6"]
+    fixed: Float[Array, "7"]
     suns: Float[Array, "U 3"]
     sun_index: Int[Array, " N"]
     free: FreeParameters = eqx.field(static=True)

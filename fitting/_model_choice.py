@@ -88,40 +88,59 @@ def is_auto(model) -> bool:
     return isinstance(model, (str, type(None))) and model in (None, "auto")
 
 
-def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths_nm=(400.0, 550.0, 700.0)):
+def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths_nm=(400.0, 550.0, 700.0),
+               multiple_scattering: str = "auto", where: str = "of the scene's directions"):
     """``atmos_jax.choose_model`` for a scene: (model, JSON-able facts about the choice for ``result.json``).
 
-    The cheapest geometry / node count whose maximum relative error on a sample
-    of the scene's own directions (128) at ``wavelengths_nm`` (three bands
-    spanning the scene's spectrum), against the converged reference of the same
-    single-scattering physics, stays under ``0.8 * tolerance`` (see
-    ``atmos_jax.choose_model``). Multiple scattering, where ``base`` has it, is kept
-    in the returned model but not part of the judgement (its own error is
-    measured in ``benchmarks/validation.md``).
+    The cheapest configuration (geometry, view nodes and, with
+    ``multiple_scattering="auto"``, the multiple-scattering solver) whose error on
+    a sample of the scene's own directions (128; for photos the fitted samples) at
+    ``wavelengths_nm`` (three bands spanning the scene's spectrum), against a
+    converged reference with all the physics (spherical nested-quadrature single
+    scattering plus a converged successive-orders solve), stays under the
+    tolerance, judged after the profiled exposure when the scene's
+    ``exposure_free`` is true (see ``atmos_jax.choose_model``).
+    ``multiple_scattering``: ``"auto"`` (chosen) or ``"keep"`` (``base``'s setting
+    is kept and judged). ``facts["note"]`` is the sentence for the result's notes.
     """
     import atmos_jax
 
-    # judged on three bands spanning the spectrum (the node/geometry error is smooth in wavelength):
+    # judged on three bands spanning the spectrum (the errors are smooth in wavelength):
     # the candidates' compiles and the reference then cost far less than with every band
     wl = tuple(float(w) for w in wavelengths_nm)
-    proxy = base.replace(spectral="spectrum", wavelengths_nm=wl, solar="flat", camera=None,
-                         multiple_scattering="none")
-    chosen, info = atmos_jax.choose_model(scene, tolerance, proxy, max_samples=128)
+    proxy = base.replace(spectral="spectrum", wavelengths_nm=wl, solar="flat", camera=None)
+    scene = dict(scene)
+    albedo = float(scene.pop("ground_albedo", 0.0) or 0.0)
+    scene.setdefault("params", atmos_jax.Params(ground_albedo=albedo))
+    chosen, info = atmos_jax.choose_model(scene, tolerance, proxy, max_samples=128,
+                                          multiple_scattering=multiple_scattering)
     mdl = base.replace(geometry=chosen.geometry, nodes=chosen.nodes, integration=chosen.integration,
-                       sun_path=chosen.sun_path)
+                       sun_path=chosen.sun_path, multiple_scattering=chosen.multiple_scattering)
     bands = "/".join(f"{w:g}" for w in wl)
-    facts = {"rule": f"cheapest (geometry, nodes) with max relative error <= 0.8 x tolerance at {bands} nm on "
-                      "the scene's sampled directions (single scattering) against a spherical, nested-quadrature "
-                      "256x128-node float64 reference",
+    ms = info["multiple_scattering"]
+    facts = {"rule": info["rule"] + f" (judged at {bands} nm)",
              "tolerance": tolerance, "met": bool(info["ok"]), "error_max": float(info["error_max"]),
              "error_rms": float(info["error_rms"]), "n_samples": int(info["n_samples"]),
-             "geometry": mdl.geometry, "nodes": mdl.nodes, "judged_wavelengths_nm": list(wl),
+             "exposure_profiled": bool(info["exposure_free"]),
+             "geometry": mdl.geometry, "nodes": mdl.nodes, "multiple_scattering": mdl.multiple_scattering,
+             "judged_wavelengths_nm": list(wl),
+             "single_scattering_error": info["single_scattering_error"],
+             "multiple_scattering_error": {k: ms[k] for k in ("error_max", "error_rms")},
+             "multiple_scattering_reference": ms["reference"],
              "candidates": [{"geometry": c["model"].geometry, "nodes": c["model"].nodes,
-                             "error_max": float(c["error_max"])} for c in info["candidates"]]}
+                             "error_max": float(c["error_max"]), "error_rms": float(c["error_rms"])}
+                            for c in info["candidates"]],
+             "multiple_scattering_candidates": ms["candidates"]}
+    met = "" if info["ok"] else " (NOT met: the most accurate candidate is used)"
+    facts["note"] = (f"model auto: {mdl.geometry}, {mdl.nodes} nodes, multiple scattering "
+                     f"{multiple_scattering_words(mdl)}; estimated relative error max {facts['error_max']:.2e}, "
+                     f"rms {facts['error_rms']:.2e} on {facts['n_samples']} {where} against the "
+                     f"all-physics reference{met}")
     return mdl, facts
 
 
-def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE):
+def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE,
+                          multiple_scattering: str = "auto", exposure_free: bool = False):
     """``auto_model`` for measured directions (spectra, AERONET scans): (model, facts); appends a note.
 
     With several suns the lowest one is judged (errors grow toward the horizon),
@@ -133,11 +152,12 @@ def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list
     view_dirs = np.unique(np.round(np.asarray(view_dirs, float).reshape(-1, 3), 9), axis=0)
     wl = np.sort(np.asarray(wavelengths_nm, float))
     bands = (wl[0], wl[len(wl) // 2], wl[-1]) if len(wl) >= 3 else tuple(wl)
-    mdl, facts = auto_model(base, {"sun_dir": sun, "view_dirs": view_dirs}, tolerance, bands)
-    facts["judged_sun_zenith_deg"] = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
-    notes.append(f"model auto: {mdl.geometry}, {mdl.nodes} nodes; estimated max relative error "
-                 f"{facts['error_max']:.2e} (single scattering) on {facts['n_samples']} of the measured directions "
-                 f"at sun zenith {facts['judged_sun_zenith_deg']:.1f} deg")
+    sun_zenith = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
+    mdl, facts = auto_model(base, {"sun_dir": sun, "view_dirs": view_dirs, "exposure_free": exposure_free},
+                            tolerance, bands, multiple_scattering,
+                            where=f"of the measured directions at sun zenith {sun_zenith:.1f} deg")
+    facts["judged_sun_zenith_deg"] = sun_zenith
+    notes.append(facts["note"])
     return mdl, facts
 
 
@@ -153,14 +173,27 @@ def multiple_scattering_words(model) -> str:
     return "off (single scattering)" if model.multiple_scattering == "none" else model.multiple_scattering
 
 
-def with_multiple_scattering(model, multiple_scattering: str | None):
-    """The base Model: a Model object as given; ``auto`` starts from :func:`auto_base_model`; a name via
-    :func:`model_from_name`; plus ``multiple_scattering`` (unless the JSON named that field itself, or
-    ``multiple_scattering`` is None)."""
+def with_multiple_scattering(model, multiple_scattering: str | None, absolute: bool = False):
+    """(base Model, multiple-scattering mode for :func:`auto_model`) of a fit's ``model`` / ``multiple_scattering``.
+
+    ``model="auto"``: :func:`auto_base_model`, and the mode is ``"auto"`` (chosen per scene) unless
+    ``multiple_scattering`` names a setting (``none``, ``sos-fast``, ``sos``, ``sos:N,L,M,K``), which is
+    kept. A Model object is used as given (mode ``"keep"``). A name (``fast``, ``accurate``, JSON) via
+    :func:`model_from_name`, with ``multiple_scattering`` applied unless it is ``auto``/None or the JSON
+    named that field itself; ``auto`` with a named model on absolute data gives ``sos-fast`` (single
+    scattering misses a third of such a sky).
+    """
+    ms = None if multiple_scattering in (None, "auto") else multiple_scattering
     if not isinstance(model, (str, type(None))):
-        return model
-    base = auto_base_model() if is_auto(model) else model_from_name(model)
+        return model, "keep"
+    if is_auto(model):
+        base = auto_base_model()
+        return (base, "auto") if ms is None else (base.replace(multiple_scattering=ms), "keep")
+    base = model_from_name(model)
     named = isinstance(model, str) and "multiple_scattering" in model
-    if multiple_scattering is not None and not named:
-        base = base.replace(multiple_scattering=multiple_scattering)
-    return base
+    if not named:
+        if ms is not None:
+            base = base.replace(multiple_scattering=ms)
+        elif absolute and base.multiple_scattering == "none":
+            base = base.replace(multiple_scattering="sos-fast")
+    return base, "keep"

@@ -1,7 +1,7 @@
 """Free parameters, their bounds and the smooth unbounded coordinates the solvers work in.
 
 Each fittable parameter of :class:`atmos_jax.Params` (``atmos_jax.PARAMETER_NAMES`` =
-``c, v, K, p_n, g``, plus ``aerosol_ssa``) has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it.
+``c, v, K, p_n, g``, plus ``aerosol_ssa`` and ``ground_albedo``) has a *coordinate* ``u`` and a hard box ``[lo, hi]`` on it.
 The fitting names ARE the ``Params`` field names; only the user-facing spelling ``ssa``
 (``--free c,v,ssa``, ``fixed={"ssa": 0.9}``) is accepted as an alias of ``aerosol_ssa``
 (:func:`canonical_name`). Three forms of c appear, each under its own name: ``c`` (physical,
@@ -22,7 +22,9 @@ coordinate ``log_aod550``:
 * ``K``: 0.656 ... 0.69 (the seed's range, Preetham's K at 400 ... 800 nm);
 * ``p_n``: 0 ... 0.1 (far below the King-factor pole at 6/7);
 * ``g``: 0 ... 0.95 (Henyey-Greenstein asymmetry, forward scattering);
-* ``aerosol_ssa``: 0.5 ... 1.0 (aerosol single-scattering albedo; default fixed at 1 = no absorption).
+* ``aerosol_ssa``: 0.5 ... 1.0 (aerosol single-scattering albedo; default fixed at 1 = no absorption);
+* ``ground_albedo``: 0 ... 0.9 (Lambertian ground albedo, alias ``albedo``; default fixed at the
+  scene's ``ground_albedo`` or 0; it acts only through multiple scattering).
 
 The solver's unbounded variable ``theta`` maps onto the box by a scaled
 logistic, ``u = lo + (hi - lo) * sigmoid(theta)``. The MCMC prior is uniform
@@ -51,23 +53,27 @@ from ._errors import InputError
 __all__ = ["BOUNDS", "C_UNIT", "TYPICAL_C_RANGE", "FreeParameters", "parse_free", "DEFAULT_FIXED", "aod_per_unit_c",
            "canonical_name", "canonical_values", "PARAMETER_ORDER", "ALIASES", "coordinate_name"]
 
-#: the fittable ``atmos_jax.Params`` fields: ``atmos_jax.PARAMETER_NAMES`` + ``aerosol_ssa`` (checked by a test)
-PARAMETER_ORDER = ("c", "v", "K", "p_n", "g", "aerosol_ssa")
+#: the fittable ``atmos_jax.Params`` fields: ``atmos_jax.PARAMETER_NAMES`` + ``aerosol_ssa``, ``ground_albedo``
+#: (checked by a test)
+PARAMETER_ORDER = ("c", "v", "K", "p_n", "g", "aerosol_ssa", "ground_albedo")
 #: user-facing spellings accepted on input (``--free``, ``--ssa``, ``fixed=``) -> the one internal name
-ALIASES = {"ssa": "aerosol_ssa"}
+ALIASES = {"ssa": "aerosol_ssa", "albedo": "ground_albedo"}
 #: ``c_scaled = c / C_UNIT``: the units of c in covariances and scaled value vectors
 C_UNIT = 1e-17
 #: hard boxes in physical units
 BOUNDS = {"aod550": (1e-3, 3.0), "v": (2.0, 5.0), "K": (0.656, 0.69), "p_n": (0.0, 0.1), "g": (0.0, 0.95),
-          "aerosol_ssa": (0.5, 1.0)}
+          "aerosol_ssa": (0.5, 1.0), "ground_albedo": (0.0, 0.9)}
 #: the seed's range for c (documentation / multi-start seeds, not a prior)
 TYPICAL_C_RANGE = (6e-17, 25e-17)
 #: values used for fixed parameters unless the caller gives others
-DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76, "aerosol_ssa": 1.0}
+DEFAULT_FIXED = {"c": 1.3086e-16, "v": 4.0, "K": 0.6777, "p_n": 0.0279, "g": 0.76, "aerosol_ssa": 1.0,
+                 "ground_albedo": 0.0}
 #: a typical starting point (turbidity 3, v 3.5)
-DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7, "aerosol_ssa": 0.9}
+DEFAULT_START = {"aod550": 0.15, "v": 3.5, "K": 0.6777, "p_n": 0.0279, "g": 0.7, "aerosol_ssa": 0.9,
+                 "ground_albedo": 0.1}
 TYPICAL_AOD_RANGE = (0.05, 0.5)
-UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1", "aerosol_ssa": "1"}
+UNITS = {"c": "Preetham/seed c (cm-based, see atmos_jax.mie_coefficient)", "v": "1", "K": "1", "p_n": "1", "g": "1", "aerosol_ssa": "1",
+         "ground_albedo": "1"}
 
 
 def canonical_name(name: str) -> str:
@@ -98,7 +104,7 @@ def parse_free(names) -> tuple[str, ...]:
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
     names = [canonical_name(n) for n in names]
-    valid = ", ".join(PARAMETER_ORDER) + " (ssa = aerosol_ssa)"
+    valid = ", ".join(PARAMETER_ORDER) + " (ssa = aerosol_ssa, albedo = ground_albedo)"
     if not names:
         raise InputError("no free parameter given", f"name at least one of {valid}")
     for n in names:

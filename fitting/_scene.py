@@ -33,7 +33,7 @@ COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera")
 ENCODINGS = ("linear", "srgb")
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
 _KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
-          "toa_spectrum", "airmass"}
+          "toa_spectrum", "airmass", "ground_albedo"}
 _SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
 _SUN_TIME_KEYS = {"time", "latitude_deg", "longitude_deg", "altitude_m"}
 
@@ -96,6 +96,7 @@ class Scene:
     radiance_units: str | None = None
     toa_spectrum: pathlib.Path | str | None = None
     airmass: float | None = None
+    ground_albedo: float | None = None
     extra: dict = field(default_factory=dict)
     path: pathlib.Path | None = None
     raw: dict = field(default_factory=dict)
@@ -111,7 +112,7 @@ class Scene:
             "mask": str(self.mask) if self.mask is not None else None,
             "calibrated": self.calibrated, "radiance_units": self.radiance_units,
             "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
-            "airmass": self.airmass, "path": str(self.path) if self.path else None,
+            "airmass": self.airmass, "ground_albedo": self.ground_albedo, "path": str(self.path) if self.path else None,
         }
         if self.time_utc is not None:
             d["sun"].update(time=self.time_utc.isoformat().replace("+00:00", "Z"),
@@ -345,6 +346,14 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
         raise InputError(f'{where}: "calibrated": true needs "radiance_units"',
                          'add "radiance_units": "W m-2 sr-1 nm-1", or set "calibrated": false')
     scene.calibrated, scene.radiance_units = cal, units
+
+    albedo = raw.get("ground_albedo")
+    if albedo is not None:
+        if isinstance(albedo, bool) or not isinstance(albedo, (int, float)) or not 0.0 <= albedo <= 0.9:
+            raise InputError(f'{where}: "ground_albedo" is {json.dumps(albedo)}, not a number in [0, 0.9]',
+                             'write the Lambertian ground albedo, e.g. "ground_albedo": 0.15 (grass ~0.2, '
+                             'snow ~0.8), or leave it out (0)')
+        scene.ground_albedo = float(albedo)
 
     toa = raw.get("toa_spectrum")
     if toa is not None:

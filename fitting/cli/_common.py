@@ -70,7 +70,7 @@ def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: 
     """Options shared by every fit: free set, ssa, model, solver, MCMC, output (``robust`` / ``sun_cone``:
     the command's defaults and their help)."""
     g = p.add_argument_group("fit")
-    g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g,ssa "
+    g.add_argument("--free", metavar="NAMES", help=f"comma-separated free parameters among c,v,K,p_n,g,ssa,albedo "
                    f"(default {default_free})")
     if aeronet_ssa:
         g.add_argument("--ssa", type=lambda t: ssa_value(t, True), metavar="VALUE|free|aeronet",

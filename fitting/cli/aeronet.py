@@ -24,8 +24,9 @@ def build_parser():
     p.add_argument("--rel-noise", type=float, default=0.05, metavar="F", help="relative noise (default 0.05)")
     p.add_argument("--channels", default="440,500,675,870,1020", metavar="NM,..",
                    help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
-    p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
-                   help="multiple scattering for a --model given by name (default sos-fast)")
+    p.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
+                   help="multiple scattering: auto (default: chosen with the model for the scene; sos-fast for a "
+                        "--model given by name) or a fixed setting")
     # AERONET defaults (benchmarks/real_data.py): HG cannot follow the aureole inside 10 deg; Cauchy drops outliers
     add_fit_options(p, "c,v,g", aeronet_ssa=True, robust="cauchy",
                     robust_help="robust loss (default cauchy: isolated outliers in the scans)", sun_cone=10.0,

@@ -1,4 +1,4 @@
-"""``atmos-fit image PATH``: fit c, v (and any of K, p_n, g) to a sky photograph.
+"""``atmos-fit image PATH``: fit c, v (g when the aureole is in view; any of K, p_n, ssa, albedo) to a sky photograph.
 
 Writes into ``--out DIR``: ``result.json``, ``fitted.exr`` (the fitted model
 render with the fitted exposure, linear), ``residual.exr`` (per channel
@@ -41,7 +41,10 @@ def build_parser():
     d.add_argument("--gains", action="store_true", help="fit one exposure per colour channel (unknown white balance)")
     d.add_argument("--noise", default="relative", choices=("relative", "poisson-gaussian"))
     d.add_argument("--rel-noise", type=float, default=0.02, metavar="F", help="relative noise (default 0.02)")
-    add_fit_options(p, "c,v")
+    d.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
+                   help="multiple scattering: auto (default: chosen with --model auto for the scene against an "
+                        "all-physics reference) or a fixed setting")
+    add_fit_options(p, "c,v; c,v,g when the aureole is in view")
     return p
 
 
@@ -84,7 +87,8 @@ def _main(argv) -> int:
     res = fitting.fit_image(inputs, free=a.free, model=a.model, solver=a.solver,
                             noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise), gains=a.gains,
                             robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
-                            multistart=a.multistart, ssa=a.ssa, argv=command_line("image", argv))
+                            multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,
+                            argv=command_line("image", argv))
     res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")

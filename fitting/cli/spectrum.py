@@ -24,8 +24,9 @@ def build_parser():
                    help="spectral averaging width for the solar irradiance (default: scene bandwidth_nm or 10)")
     p.add_argument("--rel-noise", type=float, default=0.05, metavar="F",
                    help="relative noise when the CSV has no sigma column (default 0.05)")
-    p.add_argument("--multiple-scattering", default="sos-fast", metavar="none|sos-fast|sos",
-                   help="multiple scattering for absolute data and a --model given by name (default sos-fast)")
+    p.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
+                   help="multiple scattering: auto (default: chosen with the model for the scene; sos-fast for "
+                        "absolute data and a --model given by name) or a fixed setting")
     add_fit_options(p, "c,v,g (absolute units) or c,v (relative)")
     return p
 

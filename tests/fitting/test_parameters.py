@@ -68,5 +68,5 @@ def test_parameter_names_are_the_params_fields():
 
     from fitting._parameters import PARAMETER_ORDER
 
-    assert PARAMETER_ORDER == (*atmos_jax.PARAMETER_NAMES, "aerosol_ssa")
+    assert PARAMETER_ORDER == (*atmos_jax.PARAMETER_NAMES, "aerosol_ssa", "ground_albedo")
     assert parse_free("c,ssa") == ("c", "aerosol_ssa")
