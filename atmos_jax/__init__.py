@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "_auto": ("candidate_models", "choose_model", "reference_model", "relative_cost", "scene_sample",),
+    "_auto": ("candidate_models", "choose_model", "MAX_FACTOR", "MS_LADDER", "MS_REFERENCE", "reference_model", "relative_cost", "scene_sample",),
     "_image_io": ("auto_exposure", "encode_srgb", "OutputExistsError", "write_atomic", "write_exr", "write_png_srgb", "write_text_atomic",),
     "_multiple": ("multiple_scattering_radiance",),
     "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
@@ -59,7 +59,7 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real imports
-    from ._auto import candidate_models, choose_model, reference_model, relative_cost, scene_sample  # noqa: F401
+    from ._auto import candidate_models, choose_model, MAX_FACTOR, MS_LADDER, MS_REFERENCE, reference_model, relative_cost, scene_sample  # noqa: F401
     from ._image_io import auto_exposure, encode_srgb, OutputExistsError, write_atomic, write_exr, write_png_srgb, write_text_atomic  # noqa: F401
     from ._multiple import multiple_scattering_radiance  # noqa: F401
     from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401

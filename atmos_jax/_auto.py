@@ -44,11 +44,12 @@ __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model
 #: spherical frame ~ 7 ms + 2.4 ms per node, i.e. a per-pixel overhead of ~ 3 nodes).
 _GEOMETRY_COST = {"plane-parallel": 0.6, "spherical": 1.0}
 _PER_PIXEL_OVERHEAD_NODES = 3.0
-#: The converged multiple-scattering solve of the reference (streams, layers, modes, orders, output
-#: elevations): within ~0.2 % of 12/24/24/24 streams/layers/modes/orders over the dome.
-MS_REFERENCE = "sos:16,32,16,32,91"
+#: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
+#: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
+#: 0.3-0.55 % at most (horizon views) over fisheye skies of turbidity 2-4, sun zenith 20-75 deg.
+MS_REFERENCE = "sos:12,24,24,24,61"
 #: Multiple-scattering settings tried, cheapest first (``"none"`` = single scattering only).
-MS_LADDER = ("none", "sos-fast", "sos:6,12,12,12,31", "sos", "sos:8,16,16,16,46", "sos:12,24,24,24,61")
+MS_LADDER = ("none", "sos-fast", "sos:6,12,12,12,31", "sos", "sos:8,16,16,16,46")
 #: The maximum relative error may reach this multiple of the (RMS) tolerance.
 MAX_FACTOR = 5.0
 #: Node counts tried per geometry.
@@ -161,6 +162,8 @@ def _channels(spectral, model):
 def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dtype, exposure_free, ladder):
     """The cheapest multiple-scattering setting of ``ladder`` whose error, with the reference single
     scattering, stays under ``budget`` (rms) and ``MAX_FACTOR * budget`` (max) against the reference total."""
+    if ladder == ():  # "off": single scattering judged alone
+        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0), [], single_ref, True
     bands = tuple(base.band_wavelengths_nm)
     mu_v, cos_t = views[:, 2], np.clip(views @ sun, -1.0, 1.0)
     with jax.enable_x64(True):
@@ -226,7 +229,9 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         candidates: override the single-scattering candidate list (any order; sorted by cost).
         reference: override the single-scattering reference model.
         multiple_scattering: ``"auto"`` (choose from :data:`MS_LADDER`), ``"auto-on"`` (the same
-            without ``"none"``), ``"keep"`` (``base``'s setting, judged), or a tuple of settings to try.
+            without ``"none"``), ``"keep"`` (``base``'s setting, judged), a tuple of settings to try, or
+            ``"off"``: single scattering judged against the single-scattering reference alone (the
+            quadrature's own error, with the whole budget; for studies of the quadrature, not for fits).
         multiple_scattering_share: the share of the budget given to the multiple-scattering stage.
 
     Returns:
@@ -240,7 +245,9 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     base = Model() if base is None else base
     sun, views, params = scene_sample(scene, max_samples)
     exposure_free = bool(_get(scene, "exposure_free", default=False))
-    if multiple_scattering == "keep":
+    if multiple_scattering == "off":
+        ladder = ()
+    elif multiple_scattering == "keep":
         ladder = (base.multiple_scattering,)
     elif multiple_scattering in ("auto", "auto-on"):
         ladder = MS_LADDER if multiple_scattering == "auto" else tuple(m for m in MS_LADDER if m != "none")
@@ -253,7 +260,8 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         single_ref = np.asarray(_radiance(jnp.asarray(views, jnp.float64), jnp.asarray(sun, jnp.float64), p64,
                                           ref_model), np.float64)
     budget = safety * tolerance
-    ms_budget = multiple_scattering_share * budget
+    # with single scattering kept (nothing to choose or judge there) the whole budget is the quadrature's
+    ms_budget = 0.0 if ladder == () else multiple_scattering_share * budget
     ss_budget = budget - ms_budget
     ms_chosen, ms_tried, total, _ = _multiple_scattering_stage(sun, views, params, single, single_ref, ms_budget,
                                                                dtype, exposure_free, ladder)
@@ -299,10 +307,11 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         tolerance=tolerance,
         n_samples=int(views.shape[0]),
         exposure_free=exposure_free,
-        reference=ref_model.replace(multiple_scattering=MS_REFERENCE),
+        reference=ref_model.replace(multiple_scattering=MS_REFERENCE if ladder else "none"),
         rule=(f"cheapest configuration with rms relative error <= tolerance and max <= {MAX_FACTOR:g} x tolerance "
               "on the sampled directions against a reference with all the physics (spherical, nested-quadrature "
-              f"256x128-node float64 single scattering + {MS_REFERENCE} multiple scattering)"
+              "256x128-node float64 single scattering"
+              + (f" + {MS_REFERENCE} multiple scattering)" if ladder else "; multiple scattering off)")
               + (", after a per-channel exposure factor" if exposure_free else "")),
         single_scattering_error=dict(error_max=chosen["error_max"], error_rms=chosen["error_rms"]),
         candidates=tried,
