@@ -219,9 +219,7 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
             a, b = (coordinate_words(x) for x in (names[i], names[k]))
             warnings.append(f"{a} and {b} are strongly correlated ({corr_u[i, k]:+.3f}): the data "
                             "cannot separate them well")
-    if sigma_calibrated and chi2_red > 4.0:
-        warnings.append(f"reduced chi-square {chi2_red:.3g} >> 1: the model does not fit the data within the "
-                        "given sigmas (single scattering? calibration? clouds?)")
+    # the reduced chi-square and residual-structure warnings: fitting._fit_quality (calibrated or not)
     if n == 0:
         warnings.append("no free parameter")
     return Diagnostics(names=names, values=values, std={nm: float(std[i]) for i, nm in enumerate(names)},

@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -23,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._diagnostics import diagnose
+from ._fit_quality import assess_fit
 from ._least_squares import make_args, predicted_radiance, profiled_exposure, solve
 from ._observation import NoiseModel
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values
@@ -88,6 +90,11 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
         notes.append("noise sigma recomputed from the fitted values and the fit repeated once "
                      "(weights from noisy data would bias the exposure)")
     diag = diagnose(args, sol.theta, sol.cost, sigma_calibrated=info.sigma_calibrated, status=sol.status)
+    # a poor fit says so, calibrated or not: reduced chi-square with the sigma used, residual structure
+    quality = assess_fit(args, sol.theta, diag, theta0=theta0, starts=starts, channels=info.channel_names,
+                         sigma_source=_sigma_source(info, noise, reweighted=reweight and sol.success))
+    diag = dataclasses.replace(diag, warnings=list(diag.warnings) + list(quality.warnings))
+    status = quality.status(sol.status)
     facts = {"n_rows": info.n_rows_used, "n_values": obs.n_used, "channels": list(info.channel_names),
              "exposure": obs.exposure, "robust_loss": obs.robust, "robust_scale": obs.robust_scale,
              "sigma_calibrated": info.sigma_calibrated, "masked": info.masked, "solver": solver,
@@ -95,14 +102,26 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     if info.max_pixels is not None:
         facts["max_pixels"] = info.max_pixels
     facts.update(observation_facts or {})
-    return FitResult(solver_result=sol.result, status=sol.status, n_steps=sol.n_steps, cost=sol.cost,
+    return FitResult(solver_result=sol.result, status=status, n_steps=sol.n_steps, cost=sol.cost,
                      wall_time_s=time.perf_counter() - t0, model=model.describe(), free=fp.names,
                      fixed={n: float(fixed_all[n]) for n in PARAMETER_ORDER if n not in fp.names},
                      fixed_reason=fixed_reason, diagnostics=diag, observation=facts, theta=sol.theta,
                      notes=tuple(notes) + tuple(info.notes), provenance=provenance(inputs, argv),
                      fitted=diag.fitted[: info.n_rows_used], observed=np.asarray(obs.observed)[: info.n_rows_used],
                      fit_args=args, observation_info=info, noise=noise, model_choice=model_choice, image=image,
-                     reference=reference(diag) if callable(reference) else reference)
+                     reference=reference(diag) if callable(reference) else reference, quality=quality)
+
+
+def _sigma_source(info, noise: NoiseModel, *, reweighted: bool) -> str:
+    """Which sigma the residuals were divided by, in words (for the fit-quality report)."""
+    if info.sigma_calibrated:
+        return "calibrated: sigma given with the data"
+    on = "the fitted values" if reweighted else "the data"
+    if noise.kind == "poisson-gaussian":
+        model = f"poisson-gaussian sqrt({noise.gain:g} |y| + {noise.read_noise:g}^2)"
+    else:
+        model = f"relative {noise.rel:g} |y| + {noise.floor_fraction:g} x channel median"
+    return f"noise model (not calibrated): {model}, y = {on}"
 
 
 def _reweighted(obs, theta, args, noise: NoiseModel):

@@ -28,6 +28,7 @@ import numpy as np
 
 from ._diagnostics import AOD_WAVELENGTHS_NM, Diagnostics
 from ._files import to_jsonable
+from ._fit_quality import FitQuality
 from ._least_squares import FitArgs
 from ._observation import NoiseModel, ObservationInfo
 from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, coordinate_name
@@ -104,7 +105,9 @@ class FitResult:
 
     Attributes:
         solver_result: the ``optx.RESULTS`` member of the best start (None: no finite start).
-        status: ``"converged"`` or the solver's reason in words (from ``solver_result``).
+        status: ``"converged"``, ``"converged (poor fit: see warnings)"`` (or ``estimates did not move``,
+            ``standard errors not finite``: :meth:`~fitting._fit_quality.FitQuality.status`), or the
+            solver's reason in words (from ``solver_result``).
         n_steps, cost (0.5 * sum of squared whitened residuals), wall_time_s.
         model: ``Model.describe()``; free: fitted names; fixed: {name: value}
             of the others with ``fixed_reason``.
@@ -121,6 +124,8 @@ class FitResult:
         image: :class:`ImageFit` for photo fits, else None.
         reference: another retrieval beside ours (AERONET's inversion), else None.
         posterior: :class:`Posterior` after ``fitting.sample_posterior``, else None.
+        quality: :class:`~fitting._fit_quality.FitQuality` (reduced chi-square with the sigma used,
+            binned residuals, poor-fit flags); ``result.json`` ``diagnostics.fit_quality``.
     """
 
     solver_result: object
@@ -146,6 +151,7 @@ class FitResult:
     image: ImageFit | None = None
     reference: dict | None = None
     posterior: Posterior | None = None
+    quality: FitQuality | None = None
 
     @property
     def success(self) -> bool:
@@ -218,6 +224,8 @@ class FitResult:
             "warnings": list(d.warnings),
             "notes": list(self.notes),
         }
+        if self.quality is not None:
+            diagnostics["fit_quality"] = self.quality.to_dict()
         observation = dict(self.observation, noise=self.noise.describe())
         if self.model_choice is not None:
             observation["model_choice"] = self.model_choice

@@ -1,0 +1,196 @@
+"""A poor fit says so: reduced chi-square with the sigma used, binned residual structure, status qualifiers.
+
+One 48x48 fisheye sky (one model, one pixel budget: one compile) rendered correctly, with the camera
+rotated 90 deg in azimuth, with R and B swapped and sRGB-encoded but declared linear; plus the binning
+and thresholds on synthetic residual arrays.
+"""
+
+import dataclasses
+import functools
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import atmos_jax as aj
+from fitting import fit_image
+from fitting._diagnostics import _linearize
+from fitting._fit_quality import REL_LIMIT, Z_LIMIT, FitQuality, assess_fit, bin_table, residual_structure
+from fitting._io_image import SkyImage
+from fitting._least_squares import make_args
+from fitting._observation import Observation
+from fitting._parameters import DEFAULT_FIXED, FreeParameters
+from fitting._scene import load_scene
+
+from ._synthetic import SUN, fit_model, truth_params
+
+CAM = {"model": "fisheye-equidistant", "width": 48, "height": 48, "cx": 24.0, "cy": 24.0, "radius_px": 24.0}
+PIXELS = 1000
+FREE = ("c", "v")
+
+
+# ----------------------------------------------------------------------------- synthetic residual arrays
+
+def _directions(n=3000, seed=0):
+    rng = np.random.default_rng(seed)
+    zen = np.degrees(np.arccos(rng.uniform(0.02, 1.0, n)))
+    az = rng.uniform(0.0, 360.0, n)
+    view = np.asarray(aj.direction_from_angles(np.radians(zen), np.radians(az)))
+    sun = np.broadcast_to(np.asarray(aj.sun_direction(50.0, 135.0)), (n, 3))
+    return view, sun
+
+
+def _angles(view, sun):
+    scat = np.degrees(np.arccos(np.clip(np.sum(view * sun, 1), -1, 1)))
+    daz = np.degrees(np.arctan2(view[:, 0], view[:, 1]) - np.arctan2(sun[:, 0], sun[:, 1]))
+    return scat, (daz + 180.0) % 360.0 - 180.0
+
+
+def test_bin_table_counts_and_z():
+    rng = np.random.default_rng(1)
+    coord = rng.uniform(0, 90, 500)
+    r = rng.standard_normal((500, 2))
+    r[coord >= 75, 1] += 2.0
+    t = bin_table(r, 0.02 * r, np.ones_like(r, bool), coord, (0, 30, 60, 75, 90), ("a", "b"))
+    assert t["n"].sum(axis=0).tolist() == [500, 500]  # every row in exactly one bin (last edge included)
+    assert t["z"].shape == (4, 2)
+    n_last = int(t["n"][3, 1])
+    assert t["z"][3, 1] == pytest.approx(np.sqrt(n_last) * t["mean"][3, 1] / max(1.0, r[coord >= 75, 1].std(ddof=1)))
+    assert abs(t["z"][3, 1]) > 10 and np.all(np.abs(t["z"][:3]) < 4)
+
+
+def test_structure_thresholds_on_synthetic_residuals():
+    view, sun = _directions()
+    scat, daz = _angles(view, sun)
+    rng = np.random.default_rng(2)
+    noise = rng.standard_normal((view.shape[0], 3))
+    used = np.ones_like(noise, bool)
+
+    def structure(q, rel_sigma):
+        return residual_structure(q / rel_sigma, q, used, view, sun, ("R", "G", "B"))
+
+    # pure noise, 2 % relative sigma: quiet
+    quiet = structure(0.02 * noise, 0.02)
+    assert quiet["significant"] == [] and quiet["asymmetry"] == [] and quiet["pattern"] is None
+    # a 6 % excess at 10-20 deg scattering angle in every channel: significant there, z of the bin mean
+    bump = 0.02 * noise + 0.06 * ((scat >= 10) & (scat < 20))[:, None]
+    st = structure(bump, 0.02)
+    hits = {(s["axis"], tuple(s["bin"])) for s in st["significant"]}
+    assert ("scattering_angle", (10.0, 20.0)) in hits
+    top = [s for s in st["significant"] if s["axis"] == "scattering_angle"][0]
+    assert top["z"] > Z_LIMIT and top["rel"] == pytest.approx(0.06, abs=0.01)
+    assert st["pattern"] == "angular"  # all channels alike, symmetric: no single cause
+    # the same 1.5 % excess with tiny noise: z huge but the misfit immaterial (< REL_LIMIT): quiet
+    tiny = structure(1e-4 * noise + 0.015 * ((scat >= 10) & (scat < 20))[:, None], 1e-4)
+    assert max(abs(s) for s in tiny["tables"]["scattering_angle"]["z"].ravel()) > 100
+    assert tiny["significant"] == [] and tiny["pattern"] is None and 0.015 < REL_LIMIT
+    # channels disagreeing in the same places (R up, B down): colour
+    colour = structure(0.02 * noise + np.array([0.06, 0.0, -0.06])[None, :] * (scat < 70)[:, None], 0.02)
+    assert colour["pattern"] == "colour" and colour["channel_share"] > 0.5
+    # one side of the solar meridian brighter: asymmetry -> geometry
+    side = structure(0.02 * noise + 0.08 * ((daz > 0) & (daz < 90))[:, None], 0.02)
+    assert side["pattern"] == "geometry" and side["asymmetry"]
+    assert side["asymmetry"][0]["z"] > Z_LIMIT
+
+
+def test_status_words_keep_the_converged_prefix():
+    base = dict(reduced_chi2=1.0, dof=10, sigma_source="x", tables={}, channel_offsets={}, significant=[],
+                asymmetry=[], pattern=None, channel_share=0.0, poor_fit=False, did_not_move=False,
+                std_not_finite=False, warnings=[])
+    assert FitQuality(**base).status("converged") == "converged"
+    assert FitQuality(**dict(base, poor_fit=True)).status("converged") == "converged (poor fit: see warnings)"
+    both = FitQuality(**dict(base, did_not_move=True, std_not_finite=True)).status("converged")
+    assert both == "converged (estimates did not move; standard errors not finite: see warnings)"
+    assert FitQuality(**dict(base, poor_fit=True)).status("failed: max steps") == "failed: max steps"
+
+
+# ----------------------------------------------------------------------------- photos
+
+@functools.lru_cache(maxsize=None)
+def _render(north_deg=0.0):
+    """25 x the fit's own model at the truth on every pixel (the fit's compiled linearization, in chunks of
+    the pixel budget: no separate render compile)."""
+    cam = aj.camera_from_dict(dict(CAM, north_deg=north_deg))
+    dirs = np.asarray(cam.directions(), float).reshape(-1, 3)
+    dirs = np.where(np.isfinite(dirs).all(axis=1, keepdims=True), dirs, [0.0, 0.0, 1.0])
+    sun = np.asarray(aj.sun_direction(SUN["zenith_deg"], SUN["azimuth_deg"]), float)
+    free = FreeParameters.from_names(FREE)
+    theta = jnp.asarray(free.theta_from_values(truth_params()))
+    out = []
+    for k in range(0, dirs.shape[0], PIXELS):
+        chunk = dirs[k:k + PIXELS]
+        view = np.concatenate([chunk, np.tile([0.0, 0.0, 1.0], (PIXELS - chunk.shape[0], 1))])
+        ones = jnp.ones((PIXELS, 3))
+        obs = Observation(view_dirs=jnp.asarray(view), sun_dirs=jnp.asarray(np.tile(sun, (PIXELS, 1))),
+                          observed=ones, sigma=ones, weight=ones, scale=ones, exposure="global")
+        (m, _), _ = _linearize(theta, make_args(obs, free, fit_model(), DEFAULT_FIXED))
+        out.append(np.asarray(m)[: chunk.shape[0]])
+    return 25.0 * np.concatenate(out).reshape(CAM["height"], CAM["width"], 3)
+
+
+def _srgb(x):
+    x = x / x.max()
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+
+
+def _fit(pixels):
+    sky = SkyImage(pixels=pixels, saturated=np.zeros(pixels.shape[:2], bool), nonfinite=~np.isfinite(pixels).all(2),
+                   bit_depth=32, is_float=True, format="openexr", encoding="linear", path=None, sha256="")
+    scene = load_scene(overrides={"sun": dict(SUN), "camera": dict(CAM)})
+    return fit_image(sky, scene, model=fit_model(), max_pixels=PIXELS, free=FREE)
+
+
+@functools.lru_cache(maxsize=None)
+def _case(name):
+    rng = np.random.default_rng({"correct": 3, "rotated": 4, "swapped": 5, "srgb": 6}[name])
+    img = {"correct": lambda: _render(), "rotated": lambda: _render(90.0),
+           "swapped": lambda: _render()[..., ::-1], "srgb": lambda: _srgb(_render())}[name]()
+    return _fit(img * (1.0 + 0.02 * rng.standard_normal(img.shape)))
+
+
+def _poor(res):
+    return [w for w in res.diagnostics.warnings if w.startswith("poor fit")]
+
+
+def test_correct_photo_with_realistic_noise_stays_quiet():
+    res = _case("correct")
+    q = res.quality
+    assert res.status == "converged", res.diagnostics.warnings
+    assert not _poor(res) and not q.poor_fit and q.pattern is None and q.significant == []
+    assert q.reduced_chi2 < 3 and "noise model" in q.sigma_source and "fitted values" in q.sigma_source
+    d = json.loads(json.dumps(res.to_dict()))
+    fq = d["diagnostics"]["fit_quality"]
+    assert fq["poor_fit"] is False and fq["sigma"] == q.sigma_source
+    table = fq["binned_residuals"]["scattering_angle"]
+    assert table["edges_deg"][0] == 0 and len(table["n"]) == len(table["edges_deg"]) - 1
+    assert sum(sum(row) for row in fq["binned_residuals"]["view_zenith"]["n"]) == res.observation["n_values"]
+
+
+def test_estimates_that_did_not_move_or_have_no_finite_errors_are_not_plain_converged():
+    res = _case("correct")
+    args, diag = res.fit_args, res.diagnostics
+    q = assess_fit(args, res.theta, diag, theta0=res.theta, sigma_source="x")
+    assert q.did_not_move and q.status("converged") == "converged (estimates did not move: see warnings)"
+    bad = dataclasses.replace(diag, std=dict(diag.std, v=float("nan")))
+    q = assess_fit(args, res.theta, bad, theta0=np.zeros_like(res.theta), sigma_source="x")
+    assert q.std_not_finite and not q.did_not_move and "standard errors not finite" in q.status("converged")
+
+
+def test_camera_rotated_in_azimuth_warns_geometry():
+    res = _case("rotated")
+    q = res.quality
+    assert res.status.startswith("converged") and "poor fit" in res.status
+    (w,) = _poor(res)
+    assert q.pattern == "geometry" and q.asymmetry
+    assert "solar meridian" in w and "most likely the camera geometry or north" in w
+
+
+@pytest.mark.parametrize("name", ["swapped", "srgb"])
+def test_wrong_colour_warns_colour(name):
+    res = _case(name)
+    q = res.quality
+    assert res.status.startswith("converged") and "poor fit" in res.status
+    (w,) = _poor(res)
+    assert q.pattern == "colour"
+    assert "colours do not match" in w and "most likely the colour space" in w
