@@ -31,13 +31,15 @@ from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreePara
 from ._result import FitResult, provenance
 
 __all__ = ["fit_observation", "require_float64", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
-           "DEFAULT_FREE_RELATIVE", "WHY_FIXED_IMAGE", "WHY_FIXED_SPECTRA"]
+           "DEFAULT_FREE_RELATIVE", "WHY_FIXED_IMAGE", "WHY_FIXED_IMAGE_G", "WHY_FIXED_SPECTRA"]
 
 DEFAULT_FREE_IMAGE = ("c", "v")
 DEFAULT_FREE_ABSOLUTE = ("c", "v", "g")
 DEFAULT_FREE_RELATIVE = ("c", "v")
 WHY_FIXED_IMAGE = ("uncalibrated photo: K enters only as c*K (degenerate with c), p_n is degenerate with the "
                    "unknown exposure, g is weakly constrained once the sun's aureole is masked")
+WHY_FIXED_IMAGE_G = ("uncalibrated photo: K enters only as c*K (degenerate with c), p_n is degenerate with the "
+                     "unknown exposure")
 WHY_FIXED_SPECTRA = "not free in this fit (K only as c*K; p_n from Bodhaine et al. 1999)"
 
 
@@ -57,7 +59,7 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
 
     Args:
         obs, info: from ``image_observation`` / ``spectra_observation``.
-        free: names to fit (any subset of c, v, K, p_n, g, aerosol_ssa).
+        free: names to fit (any subset of c, v, K, p_n, g, aerosol_ssa, ground_albedo).
         model: ``atmos_jax.Model`` (spectral fields matching the data's channels).
         fixed: values of the parameters not fitted (default ``DEFAULT_FIXED``; ``ssa`` accepted).
         start: starting values {name: value} (default ``DEFAULT_START``).
