@@ -86,3 +86,18 @@ def test_auto_model_for_measured_directions_judges_the_lowest_sun_at_the_measure
     assert mdl.geometry == "plane-parallel"  # high sun, upward views
     assert mdl.multiple_scattering != "none"  # judged against the all-physics reference
     assert notes and notes[0].startswith("model auto: plane-parallel")
+
+
+def test_default_free_set_of_a_photo_follows_the_aureole():
+    """g is fitted by default only when the aureole is in view (>= 20 fitted samples within 30 deg of the sun)."""
+    from fitting._fit_image import AUREOLE_DEG, AUREOLE_MIN_SAMPLES, default_free_image
+
+    sun = np.asarray(aj.sun_direction(40.0, 180.0))
+    near = np.asarray(aj.direction_from_angles(np.radians(np.linspace(25.0, 55.0, 40)), np.radians(180.0)))
+    far = np.asarray(aj.direction_from_angles(np.radians(np.linspace(0.0, 80.0, 40)), 0.0))  # >= 40 deg away
+    names, note = default_free_image(np.concatenate([near, far]), sun)
+    assert names == ("c", "v", "g") and "aureole is in view" in note
+    names, note = default_free_image(far, sun)
+    assert names == ("c", "v") and "not in view" in note and f"{AUREOLE_DEG:g} deg" in note
+    few = near[np.abs(near @ sun) >= np.cos(np.radians(AUREOLE_DEG))][: AUREOLE_MIN_SAMPLES - 1]
+    assert default_free_image(np.concatenate([few, far]), sun)[0] == ("c", "v")

@@ -21,7 +21,7 @@ def test_aeronet_defaults_parse():
     from fitting.cli.aeronet import _channels, build_parser
 
     a = build_parser().parse_args([str(ALM), "--out", "x"])
-    assert a.robust == "cauchy" and a.sun_cone == 10.0 and a.multiple_scattering == "sos-fast"
+    assert a.robust == "cauchy" and a.sun_cone == 10.0 and a.multiple_scattering == "auto"
     assert _channels(a.channels) == (440, 500, 675, 870, 1020) and _channels("all") is None
 
 
@@ -31,7 +31,8 @@ def test_haifa_sequence_matches_aeronet():
     (res,) = fit_aeronet(ALM, "2017-09-05T05:46:19Z")
     ref = res.reference
     assert res.success, res.status
-    assert res.model["multiple_scattering"] == "sos-fast"
+    assert res.model["multiple_scattering"] != "none"  # chosen against the all-physics reference
+    assert res.model_choice["multiple_scattering"] == res.model["multiple_scattering"]
     assert res.observation["channels_nm"] == [440, 500, 675, 870, 1020]
     assert res.observation["robust_loss"] == "cauchy" and res.observation["sun_cone_deg"] == 10.0
     ours = ref["ours"]

@@ -12,7 +12,7 @@ from ._synthetic import BUDGET, fit_model, noisy_sky, scene
 
 def test_result_dict_has_every_required_field(tmp_path):
     res = fit_image(noisy_sky("fisheye", 31), scene("fisheye"), model=fit_model(), max_pixels=BUDGET,
-                    noise=NoiseModel(rel=0.02))
+                    noise=NoiseModel(rel=0.02), free="c,v")
     d = res.to_dict()
     for key in ("status", "n_steps", "cost", "wall_time_s", "model", "free", "estimates", "derived",
                 "diagnostics", "provenance"):
