@@ -155,7 +155,7 @@ def ssa_summary(rows: list) -> list:
             if not sel:
                 continue
             out.append({"variant": name, "group": grp, "n": len(sel),
-                        "n_converged": sum(r["status"] == "converged" for r in sel),
+                        "n_converged": sum(r["status"].startswith("converged") for r in sel),
                         "ok_alpha": sum(r["ok_alpha"] for r in sel), "ok_aod440": sum(r["ok_aod440"] for r in sel),
                         "median_d_alpha": float(np.median([r["d_alpha"] for r in sel])),
                         "median_abs_d_alpha": float(np.median([abs(r["d_alpha"]) for r in sel])),

@@ -35,7 +35,7 @@ import numpy as np
 from ._least_squares import FitArgs, predicted_radiance, profiled_exposure, robust_transform
 from ._parameters import C_UNIT, coordinate_name
 
-__all__ = ["Diagnostics", "diagnose", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES",
+__all__ = ["Diagnostics", "diagnose", "linearize", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES",
            "coordinate_words"]
 
 AOD_WAVELENGTHS_NM = (440, 550, 870)
@@ -117,14 +117,15 @@ def _linearize_impl(theta, args: FitArgs):
     return jax.vmap(lambda d: jax.jvp(f, (theta,), (d,)), out_axes=(None, 0))(eye)
 
 
-_linearize = eqx.filter_jit(_linearize_impl)
+#: jitted :func:`_linearize_impl`; the fit core reuses it for the reweighting (one compile serves both)
+linearize = eqx.filter_jit(_linearize_impl)
 _robust_slope = eqx.filter_jit(lambda r, kind, k: jax.vmap(jax.grad(lambda x: robust_transform(x, kind, k)))(r))
 
 
 def _residual_jacobians(theta, args: FitArgs):
     """(r (M,), J_profiled (M, n), J_joint (M, n+1) with a log-exposure column or None, exposure (C,), fitted)."""
     obs = args.obs
-    (m, e), (dm, de) = _linearize(theta, args)
+    (m, e), (dm, de) = linearize(theta, args)
     m, e, dm, de = (np.asarray(x) for x in (m, e, dm, de))
     y, sig, wt = (np.asarray(x) for x in (obs.observed, obs.sigma, obs.weight))
     n = dm.shape[0]

@@ -23,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._diagnostics import diagnose
+from ._diagnostics import diagnose, linearize
 from ._fit_quality import assess_fit
-from ._least_squares import make_args, predicted_radiance, profiled_exposure, solve
+from ._least_squares import make_args, solve
 from ._observation import NoiseModel
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values
 from ._result import FitResult, provenance
@@ -130,8 +130,9 @@ def _reweighted(obs, theta, args, noise: NoiseModel):
     """``obs`` with ``sigma`` recomputed from the fitted values ``E * model`` (padding rows keep sigma 1)."""
     import equinox as eqx
 
-    pred = predicted_radiance(theta, args)
-    fitted = np.asarray(profiled_exposure(pred, obs)[None, :] * pred)
+    # the diagnostics' jitted linearization gives the same values and is compiled anyway
+    (pred, exposure), _ = linearize(jnp.asarray(theta), args)
+    fitted = np.asarray(exposure)[None, :] * np.asarray(pred)
     used = np.asarray(obs.weight) > 0
     sigma = np.where(used, noise.sigma(fitted, used), 1.0)
     return eqx.tree_at(lambda o: o.sigma, obs, jnp.asarray(sigma, obs.sigma.dtype))

@@ -15,7 +15,7 @@ import pytest
 
 import atmos_jax as aj
 from fitting import fit_image
-from fitting._diagnostics import _linearize
+from fitting._diagnostics import linearize
 from fitting._fit_quality import REL_LIMIT, Z_LIMIT, FitQuality, assess_fit, bin_table, residual_structure
 from fitting._io_image import SkyImage
 from fitting._least_squares import make_args
@@ -124,7 +124,7 @@ def _render(north_deg=0.0):
         ones = jnp.ones((PIXELS, 3))
         obs = Observation(view_dirs=jnp.asarray(view), sun_dirs=jnp.asarray(np.tile(sun, (PIXELS, 1))),
                           observed=ones, sigma=ones, weight=ones, scale=ones, exposure="global")
-        (m, _), _ = _linearize(theta, make_args(obs, free, fit_model(), DEFAULT_FIXED))
+        (m, _), _ = linearize(theta, make_args(obs, free, fit_model(), DEFAULT_FIXED))
         out.append(np.asarray(m)[: chunk.shape[0]])
     return 25.0 * np.concatenate(out).reshape(CAM["height"], CAM["width"], 3)
 
