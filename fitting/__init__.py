@@ -28,6 +28,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_fit": ("fit_observation", "require_float64"),
     "_fit_aeronet": ("fit_aeronet",),
     "_fit_image": ("fit_image", "ImageInputs", "load_image_inputs"),
+    "_render_sidecar": ("read_render_sidecar", "sidecar_path"),
     "_fit_spectra": ("fit_spectra",),
     "_io_aeronet": ("find_sequence", "load_aeronet_sequences"),
     "_io_image": ("image_shape", "read_image", "read_mask", "validate_image"),
@@ -66,6 +67,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._files import file_sha256, write_json  # noqa: F401
     from ._fit import fit_observation, require_float64  # noqa: F401
     from ._fit_aeronet import fit_aeronet  # noqa: F401
+    from ._render_sidecar import read_render_sidecar, sidecar_path  # noqa: F401
     from ._fit_image import ImageInputs, fit_image, load_image_inputs  # noqa: F401
     from ._fit_spectra import fit_spectra  # noqa: F401
     from ._io_aeronet import find_sequence, load_aeronet_sequences  # noqa: F401

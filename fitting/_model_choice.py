@@ -162,7 +162,12 @@ def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list
 
 
 def image_model(base, color_space: str = "linear-srgb", color_camera: str | None = None):
-    """The base Model with the spectral fields of a photo's colour space (solar-weighted colours)."""
+    """The base Model with the spectral fields of a photo's colour space (solar-weighted colours).
+
+    ``"model"``: the image holds the model's own channels (an ``atmos-render`` output), kept as they are.
+    """
+    if color_space == "model":
+        return base
     spectral = {"linear-srgb": "linear-srgb", "srgb": "linear-srgb", "xyz": "xyz", "camera": "camera"}[color_space]
     return base.replace(spectral=spectral, camera=color_camera if spectral == "camera" else None,
                         solar="astm-g173", wavelengths_nm=None)

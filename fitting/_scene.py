@@ -29,7 +29,8 @@ from ._solar_position import parse_time_utc, solar_position
 
 __all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS"]
 
-COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera")
+#: "model": the image's channels are the fit model's own (an ``atmos-render`` output; see ``_render_sidecar``)
+COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera", "model")
 ENCODINGS = ("linear", "srgb")
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
 _KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",

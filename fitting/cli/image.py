@@ -22,7 +22,8 @@ DESCRIPTION = __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1]
 def build_parser():
     p = make_parser("image", DESCRIPTION)
     p.add_argument("path", help="sky image (.exr, .hdr, .tif, .png, .jpg); float files are linear")
-    p.add_argument("--scene", metavar="FILE", help="scene JSON (sun, camera, colour, mask; docs/scene-format.md)")
+    p.add_argument("--scene", metavar="FILE", help="scene JSON (sun, camera, colour, mask; docs/scene-format.md); "
+                   "without it an atmos-render render.json beside the image gives sun, camera and model")
     g = p.add_argument_group("geometry (override the scene file)")
     g.add_argument("--camera", metavar="MODEL",
                    help="pinhole | fisheye-equidistant | equirectangular | fisheye-kannala-brandt")
@@ -81,10 +82,21 @@ def _main(argv) -> int:
 
     # every input check happens here, once, before anything is compiled (one line on bad input)
     overrides = _overrides(a, fitting.image_shape(a.path))
-    inputs = fitting.load_image_inputs(a.path, a.scene, overrides=overrides, mask=a.mask)
+    model, scene = a.model, a.scene
+    sidecar = fitting.sidecar_path(a.path)
+    if scene is None and sidecar.is_file():
+        # an atmos-render output: its sun, camera and model (flags still override the geometry)
+        rendered, render_model = fitting.read_render_sidecar(sidecar)
+        for key, value in overrides.items():
+            rendered[key] = {**rendered[key], **value} if key == "camera" else value
+        overrides = rendered
+        if model == "auto":
+            model = render_model
+        progress(f"using {sidecar} (atmos-render's sun, camera and model; --scene takes precedence)")
+    inputs = fitting.load_image_inputs(a.path, scene, overrides=overrides, mask=a.mask)
     h, w = inputs.image.shape
     progress(f"fitting {a.path} ({w}x{h}, budget {a.max_pixels} pixels; the first fit compiles, ~30 s) ...")
-    res = fitting.fit_image(inputs, free=a.free, model=a.model, solver=a.solver,
+    res = fitting.fit_image(inputs, free=a.free, model=model, solver=a.solver,
                             noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise), gains=a.gains,
                             robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
                             multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,

@@ -99,3 +99,23 @@ def test_help_is_quick(command):
     assert p.returncode == 0, p.stderr
     assert "usage" in p.stdout.lower()
     assert time.perf_counter() - t < 5.0
+
+
+def test_render_then_fit_round_trip(tmp_path):
+    """atmos-fit image on an atmos-render output (render.json beside it, no --scene) fits with the
+    render's sun, camera and model, and recovers the render's parameters."""
+    import atmos_jax
+    from atmos_jax.cli_render import main as render_main
+
+    rdir, out = tmp_path / "render", tmp_path / "fit"
+    assert render_main(["sky", "--out", str(rdir), "--camera", "fisheye-equidistant", "--width", "40",
+                        "--height", "40", "--sun-zenith", "45", "--sun-azimuth", "120", "--turbidity", "2.5",
+                        "--v", "3.4"]) == 0
+    assert main(["image", str(rdir / "sky.exr"), "--out", str(out), "--free", "c,v", "--max-pixels", "500"]) == 0
+    r = json.loads((out / "result.json").read_text())
+    truth = atmos_jax.Params.from_turbidity(2.5, v=3.4)
+    assert r["status"] == "converged"
+    assert r["model"] == atmos_jax.Model().describe()  # the render's model (atmos-render's default)
+    assert r["estimates"]["v"]["value"] == pytest.approx(3.4, abs=2e-3)
+    aod = float(atmos_jax.aerosol_optical_depth(truth, 550e-9))
+    assert r["derived"]["aod"]["550"]["value"] == pytest.approx(aod, rel=2e-3)
