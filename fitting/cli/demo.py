@@ -53,10 +53,9 @@ def _main(argv) -> int:
     truth = json.loads((d / "demo_truth.json").read_text())
     inputs = fitting.load_image_inputs(d / "demo_sky.exr", d / "demo_scene.json")
     progress("fitting the bundled 96x96 demo sky (compiling the model first, ~30 s) ...")
-    # the bundled sky was rendered with single scattering (fitting/data/make_demo_sky.py): the known-truth
-    # check fits it with that physics (photos of real skies get multiple scattering by default)
+    # defaults only (model and multiple scattering chosen for the scene, g free with the aureole in view)
     res = fitting.fit_image(inputs, noise=fitting.NoiseModel(rel=truth["relative_noise"]),
-                            multiple_scattering="none", argv=command_line("demo", argv))
+                            argv=command_line("demo", argv))
     res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     dv = res.diagnostics
     print(f"{'':10s}{'estimate':>14s}{'std':>11s}{'truth':>14s}{'pull':>8s}")

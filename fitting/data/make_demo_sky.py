@@ -2,8 +2,8 @@
 """Regenerate the bundled demo sky (``demo_sky.exr``, ``demo_scene.json``, ``demo_truth.json``).
 
 A 96 x 96 all-sky equidistant fisheye, sun at zenith 50 deg / azimuth 135 deg,
-rendered with ``atmos_jax.Model(nodes=8)`` (spherical) in linear sRGB with the ASTM
-G173 solar spectrum, at AOD(550) = 0.20 and v = 3.3 (Angstrom 1.3), other
+rendered with ``atmos_jax.Model(nodes=8, multiple_scattering="sos")`` (spherical, single
+scattering plus successive orders) in linear sRGB with the ASTM G173 solar spectrum, at AOD(550) = 0.20 and v = 3.3 (Angstrom 1.3), other
 parameters at their defaults; multiplied by an exposure of 40 and given 2 %
 Gaussian relative noise (seed 20240601).
 
@@ -34,8 +34,9 @@ AOD550, V, EXPOSURE, REL_NOISE, SEED = 0.20, 3.3, 40.0, 0.02, 20240601
 def main():
     c = AOD550 / float(fitting.aod_per_unit_c(V, aj.Params().K))
     params = aj.Params(c=c, v=V)
-    # the Model the demo was first rendered with (linear sRGB, ASTM G173 solar spectrum)
-    model = aj.Model(nodes=8).replace(spectral="linear-srgb", camera=None, solar="astm-g173", wavelengths_nm=None)
+    # linear sRGB, ASTM G173 solar spectrum, multiple scattering on (what a real sky has)
+    model = aj.Model(nodes=8, multiple_scattering="sos").replace(spectral="linear-srgb", camera=None,
+                                                                 solar="astm-g173", wavelengths_nm=None)
     cam = aj.camera_from_dict(SCENE["camera"])
     sun = aj.sun_direction(SCENE["sun"]["zenith_deg"], SCENE["sun"]["azimuth_deg"])
     clean = np.asarray(aj.render(cam, sun, params, model)) * EXPOSURE
