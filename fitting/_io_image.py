@@ -84,8 +84,8 @@ def _check_path(path, what: str) -> pathlib.Path:
     return p
 
 
-def _read_native(p: pathlib.Path, what: str):
-    """Return (array (H, W, C) in the file's type, spec, format name)."""
+def _open_input(p: pathlib.Path, what: str):
+    """An open OpenImageIO ImageInput of ``p`` (the caller closes it); InputError if it cannot be opened."""
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(p))
@@ -93,6 +93,14 @@ def _read_native(p: pathlib.Path, what: str):
         msg = " ".join(oiio.geterror().split()) or "unknown error"
         raise InputError(f"cannot read {what} {p.name}: {msg}",
                          "check that the file is a complete, valid image (re-export it)")
+    return inp
+
+
+def _read_native(p: pathlib.Path, what: str):
+    """Return (array (H, W, C) in the file's type, spec, format name)."""
+    import OpenImageIO as oiio
+
+    inp = _open_input(p, what)
     try:
         spec = inp.spec()
         fmt = inp.format_name()
@@ -198,14 +206,7 @@ def read_image(path, encoding: str | None = None, saturation_level: float | None
 
 def image_shape(path) -> tuple[int, int]:
     """(height, width) of an image file from its header only (no pixels decoded); InputError like ``read_image``."""
-    import OpenImageIO as oiio
-
-    p = _check_path(path, "image")
-    inp = oiio.ImageInput.open(str(p))
-    if inp is None:
-        msg = " ".join(oiio.geterror().split()) or "unknown error"
-        raise InputError(f"cannot read image {p.name}: {msg}",
-                         "check that the file is a complete, valid image (re-export it)")
+    inp = _open_input(_check_path(path, "image"), "image")
     try:
         spec = inp.spec()
         return int(spec.height), int(spec.width)

@@ -1,0 +1,99 @@
+"""Wall time of a 256 x 256 photo fit: the defaults (multiple scattering chosen) against single scattering.
+
+Renders a 256 x 256 all-sky fisheye (sun zenith 50 deg, AOD(550) 0.15, v 3.3, spherical 8 nodes +
+``sos`` multiple scattering, linear sRGB with the ASTM G173 sun, 2 % noise, exposure 25), writes it
+with a scene file, and runs ``atmos-fit image`` twice per configuration in fresh processes: the
+first run pays the compiles (the persistent compilation cache is cleared before it), the second
+finds them in the cache (what a second process on a same-shaped scene costs). Reported per run:
+the process wall time, the fit's own ``wall_time_s`` (solve + diagnostics), the steps, and the
+fitted AOD(550) and v.
+
+Usage:
+    python -m benchmarks.bench_photo_fit [--out DIR]   # writes benchmarks/results/photo_fit.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+SCENE = {"sun": {"zenith_deg": 50.0, "azimuth_deg": 135.0},
+         "camera": {"model": "fisheye-equidistant", "width": 256, "height": 256, "cx": 128.0, "cy": 128.0,
+                    "radius_px": 128.0},
+         "color": {"space": "linear-srgb"}}
+AOD550, V, EXPOSURE, REL_NOISE, SEED = 0.15, 3.3, 25.0, 0.02, 7
+
+
+def make_photo(folder: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    import atmos_jax as aj
+    import fitting
+
+    folder.mkdir(parents=True, exist_ok=True)
+    c = AOD550 / float(fitting.aod_per_unit_c(V, aj.Params().K))
+    model = aj.Model(nodes=8, multiple_scattering="sos", spectral="linear-srgb", solar="astm-g173")
+    cam = aj.camera_from_dict(SCENE["camera"])
+    sun = aj.sun_direction(SCENE["sun"]["zenith_deg"], SCENE["sun"]["azimuth_deg"])
+    clean = np.asarray(aj.render(cam, sun, aj.Params(c=c, v=V), model)) * EXPOSURE
+    noisy = clean * (1.0 + REL_NOISE * np.random.default_rng(SEED).standard_normal(clean.shape))
+    photo, scene = folder / "sky.exr", folder / "scene.json"
+    aj.write_exr(photo, noisy, overwrite=True)
+    scene.write_text(json.dumps(SCENE, indent=2) + "\n")
+    return photo, scene
+
+
+def run_fit(photo, scene, out, extra, cache) -> dict:
+    env = dict(os.environ, ATMOS_JAX_CACHE=str(cache))
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "fitting.cli", "image", str(photo), "--scene", str(scene),
+                           "--out", str(out), "--force", *extra], env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr[-2000:])
+    r = json.loads((out / "result.json").read_text())
+    return {"process_s": wall, "fit_s": r["wall_time_s"], "steps": r["n_steps"], "status": r["status"],
+            "aod550": r["derived"]["aod"]["550"]["value"], "v": r["estimates"]["v"]["value"],
+            "multiple_scattering": r["model"]["multiple_scattering"], "nodes": r["model"]["nodes"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="/tmp/bench_photo_fit")
+    a = ap.parse_args(argv)
+    out = pathlib.Path(a.out)
+    photo, scene = make_photo(out)
+    rows = []
+    for label, extra in (("defaults", []), ("single scattering", ["--multiple-scattering", "none"])):
+        cache = out / f"cache-{label.replace(' ', '-')}"
+        shutil.rmtree(cache, ignore_errors=True)
+        for attempt in ("first process (compiles)", "second process (cache)"):
+            rec = run_fit(photo, scene, out / "fit", extra, cache)
+            rows.append({"config": label, "run": attempt, **rec})
+            print(rows[-1], flush=True)
+    lines = ["# 256 x 256 photo fit: wall time (`python -m benchmarks.bench_photo_fit`)", "",
+             f"Truth AOD(550) {AOD550}, v {V}; {time.strftime('%Y-%m-%d %H:%M')}, machine: "
+             f"{os.cpu_count()}-core CPU.", "",
+             "| config | run | process s | fit s | steps | model | AOD(550) | v | status |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['config']} | {r['run']} | {r['process_s']:.1f} | {r['fit_s']:.1f} | {r['steps']} | "
+                     f"{r['nodes']} nodes, {r['multiple_scattering']} | {r['aod550']:.4f} | {r['v']:.3f} | "
+                     f"{r['status']} |")
+    (HERE / "results" / "photo_fit.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
