@@ -17,7 +17,7 @@ Example:
     >>> from atmos_jax import Model, sun_direction, direction_from_angles
     >>> views = np.asarray(direction_from_angles(np.deg2rad([0.0, 10.0, 20.0]), 0.0))
     >>> scene = {"sun_dir": sun_direction(20.0, 0.0), "view_dirs": views}
-    >>> model, info = choose_model(scene, 0.01, candidates=candidate_models(Model(), (2, 4)))
+    >>> model, info = choose_model(scene, 0.01, candidates=candidate_models(Model(), (2, 4)), multiple_scattering="off")
     >>> model.geometry, info["error_max"] < 0.01
     ('plane-parallel', True)
 """
