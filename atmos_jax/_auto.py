@@ -34,7 +34,7 @@ from ._geometry import sun_direction
 from ._model import Model
 from ._params import Params
 from ._multiple import multiple_scattering_radiance
-from ._sky import sky_radiance
+from ._sky import sky_radiance, to_channels
 
 __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample", "MS_REFERENCE",
            "MS_LADDER", "MAX_FACTOR"]
@@ -149,27 +149,27 @@ def _profiled(value, ref):
 
 @functools.partial(jax.jit, static_argnums=(4, 5))
 def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
+    """The multiple-scattering term alone, in the model's channels (as ``sky_radiance`` adds it)."""
     wl = jnp.asarray(np.asarray(wavelengths_nm) * 1e-9, mu_view.dtype)
-    return multiple_scattering_radiance(mu_view, cos_theta, mu_sun, params, model, wl)
+    return to_channels(multiple_scattering_radiance(mu_view, cos_theta, mu_sun, params, model, wl), model)
 
 
-def _channels(spectral, model):
-    """Band spectra (P, B) -> the model's channels (P, C) (colour weights, or the spectrum itself)."""
-    weights = model.channel_weights()
-    return spectral if weights is None else spectral @ np.asarray(weights, np.float64).T
+def _judged_errors(value, total, exposure_free):
+    """(max, rms) relative error of ``value`` against ``total``, after the exposure factor if it is unknown."""
+    return _errors(_profiled(value, total) if exposure_free else value, total)
 
 
 def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dtype, exposure_free, ladder):
     """The cheapest multiple-scattering setting of ``ladder`` whose error, with the reference single
     scattering, stays under ``budget`` (rms) and ``MAX_FACTOR * budget`` (max) against the reference total."""
     if ladder == ():  # "off": single scattering judged alone
-        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0), [], single_ref, True
+        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0), [], single_ref
     bands = tuple(base.band_wavelengths_nm)
     mu_v, cos_t = views[:, 2], np.clip(views @ sun, -1.0, 1.0)
     with jax.enable_x64(True):
-        ms_ref = _channels(np.asarray(_diffuse(jnp.asarray(mu_v), jnp.asarray(cos_t), jnp.asarray(sun[2]),
-                                               params.astype(jnp.float64),
-                                               base.replace(multiple_scattering=MS_REFERENCE), bands)), base)
+        ms_ref = np.asarray(_diffuse(jnp.asarray(mu_v), jnp.asarray(cos_t), jnp.asarray(sun[2]),
+                                     params.astype(jnp.float64), base.replace(multiple_scattering=MS_REFERENCE),
+                                     bands))
     total = single_ref + ms_ref
     tried, chosen = [], None
     for name in ladder:
@@ -178,17 +178,16 @@ def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dty
         else:
             ms = _diffuse(jnp.asarray(mu_v, dtype), jnp.asarray(cos_t, dtype), jnp.asarray(sun[2], dtype),
                           params.astype(dtype), base.replace(multiple_scattering=name), bands)
-            value = single_ref + _channels(np.asarray(ms, np.float64), base)
-        emax, erms = _errors(_profiled(value, total) if exposure_free else value, total)
+            value = single_ref + np.asarray(ms, np.float64)
+        emax, erms = _judged_errors(value, total, exposure_free)
         rec = dict(multiple_scattering=name, error_max=emax, error_rms=erms)
         tried.append(rec)
         if erms <= budget and emax <= MAX_FACTOR * budget:
             chosen = rec
             break
-    ok = chosen is not None
-    if not ok:
+    if chosen is None:
         chosen = min(tried, key=lambda r: r["error_rms"])
-    return chosen, tried, total, ok
+    return chosen, tried, total
 
 
 def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int = 256, safety: float = 0.8,
@@ -263,7 +262,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     # with single scattering kept (nothing to choose or judge there) the whole budget is the quadrature's
     ms_budget = 0.0 if ladder == () else multiple_scattering_share * budget
     ss_budget = budget - ms_budget
-    ms_chosen, ms_tried, total, _ = _multiple_scattering_stage(sun, views, params, single, single_ref, ms_budget,
+    ms_chosen, ms_tried, total = _multiple_scattering_stage(sun, views, params, single, single_ref, ms_budget,
                                                                dtype, exposure_free, ladder)
     ms_extra = total - single_ref  # the reference multiple scattering, added to every single-scattering candidate
     cands = sorted(candidate_models(single) if candidates is None else
@@ -273,7 +272,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
 
     def evaluate(m):
         val = np.asarray(_radiance(v_d, s_d, p_d, m), np.float64) + ms_extra
-        emax, erms = _errors(_profiled(val, total) if exposure_free else val, total)
+        emax, erms = _judged_errors(val, total, exposure_free)
         rec = dict(model=m, error_max=emax, error_rms=erms, relative_cost=relative_cost(m))
         tried.append(rec)
         return rec
@@ -297,7 +296,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     tried.sort(key=lambda r: r["relative_cost"])
     model = chosen["model"].replace(multiple_scattering=ms_chosen["multiple_scattering"])
     final = np.asarray(_radiance(v_d, s_d, p_d, model), np.float64)  # the chosen pair, verified as one model
-    emax, erms = _errors(_profiled(final, total) if exposure_free else final, total)
+    emax, erms = _judged_errors(final, total, exposure_free)
     ok = erms <= tolerance and emax <= MAX_FACTOR * tolerance
     info = dict(
         error_max=emax,

@@ -128,10 +128,10 @@ def sky_radiance(
         >>> L.shape
         (3,)
     """
-    return _to_channels(sky_spectral_radiance(view_dirs, sun_dir, params, model), model)
+    return to_channels(sky_spectral_radiance(view_dirs, sun_dir, params, model), model)
 
 
-def _to_channels(spec, model: Model):
+def to_channels(spec, model: Model):
     """Spectral samples -> output channels: solar spectrum (absolute spectra) and colour weights."""
     solar = solar_factor(model, spec.dtype)
     if solar is not None:
@@ -180,7 +180,7 @@ def sky_radiance_scans(
 
         ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
         spec = spec + ms[sun_index, jnp.arange(v.shape[0])]
-    return _to_channels(spec, model)
+    return to_channels(spec, model)
 
 
 def transmittance(
