@@ -19,12 +19,13 @@ __version__ = "0.1.0"
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "_auto": ("candidate_models", "choose_model", "MAX_FACTOR", "MS_LADDER", "MS_REFERENCE", "reference_model", "relative_cost", "scene_sample",),
-    "_image_io": ("auto_exposure", "encode_srgb", "OutputExistsError", "write_atomic", "write_exr", "write_png_srgb", "write_text_atomic",),
+    "_image_io": ("auto_exposure", "encode_srgb", "new_file_mode", "OutputExistsError", "write_atomic", "write_exr",
+                  "write_png_srgb", "write_text_atomic",),
     "_multiple": ("multiple_scattering_radiance",),
     "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
     "_sos_tables": ("atmosphere_layers", "layer_altitudes", "MS_CONFIGS", "SOSConfig", "sos_config",),
     "_skyview": ("build_skyview", "render_skyview", "skyview_radiance", "SkyViewTable",),
-    "_camera": ("camera_from_dict", "CAMERA_MODELS", "fisheye_defaults",),
+    "_camera": ("camera_from_dict", "CAMERA_FIELDS", "CAMERA_MODELS", "fisheye_defaults",),
     "_camera_frame": ("rotation_from_yaw_pitch_roll",),
     "_camera_models": ("EquirectangularCamera", "FisheyeEquidistantCamera", "KannalaBrandtCamera", "PinholeCamera",),
     "_coefficients": ("air_refractive_index_minus_one", "angular_scattering_coefficient", "bodhaine_rayleigh_optical_depth", "concentration_from_turbidity", "k_curve", "king_factor", "mie_coefficient", "mie_unit_factor", "rayleigh_angular_coefficient", "rayleigh_coefficient", "rayleigh_sea_level_coefficient", "turbidity_from_concentration",),
@@ -60,12 +61,13 @@ def __dir__():
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._auto import candidate_models, choose_model, MAX_FACTOR, MS_LADDER, MS_REFERENCE, reference_model, relative_cost, scene_sample  # noqa: F401
-    from ._image_io import auto_exposure, encode_srgb, OutputExistsError, write_atomic, write_exr, write_png_srgb, write_text_atomic  # noqa: F401
+    from ._image_io import (auto_exposure, encode_srgb, new_file_mode, OutputExistsError, write_atomic,  # noqa: F401
+                            write_exr, write_png_srgb, write_text_atomic)
     from ._multiple import multiple_scattering_radiance  # noqa: F401
     from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401
     from ._sos_tables import atmosphere_layers, layer_altitudes, MS_CONFIGS, SOSConfig, sos_config  # noqa: F401
     from ._skyview import build_skyview, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401
-    from ._camera import camera_from_dict, CAMERA_MODELS, fisheye_defaults  # noqa: F401
+    from ._camera import camera_from_dict, CAMERA_FIELDS, CAMERA_MODELS, fisheye_defaults  # noqa: F401
     from ._camera_frame import rotation_from_yaw_pitch_roll  # noqa: F401
     from ._camera_models import EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera  # noqa: F401
     from ._coefficients import air_refractive_index_minus_one, angular_scattering_coefficient, bodhaine_rayleigh_optical_depth, concentration_from_turbidity, k_curve, king_factor, mie_coefficient, mie_unit_factor, rayleigh_angular_coefficient, rayleigh_coefficient, rayleigh_sea_level_coefficient, turbidity_from_concentration  # noqa: F401

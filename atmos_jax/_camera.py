@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 from ._camera_models import EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera
 
-__all__ = ["camera_from_dict", "CAMERA_MODELS", "fisheye_defaults"]
+__all__ = ["camera_from_dict", "CAMERA_MODELS", "CAMERA_FIELDS", "fisheye_defaults"]
 
 
 _REQUIRED = object()
@@ -106,6 +106,29 @@ def _equirectangular(d):
                                  rotation=_rotation_field(d))
 
 
+#: the fields each camera model reads (besides ``model``, ``width``, ``height``, ``rotation``)
+CAMERA_FIELDS = {
+    "pinhole": ("hfov_deg", "yaw_deg", "pitch_deg", "roll_deg", "cx", "cy"),
+    "fisheye-equidistant": ("cx", "cy", "radius_px", "fov_deg", "north_deg", "east"),
+    "fisheye-kannala-brandt": ("fx", "fy", "cx", "cy", "k", "yaw_deg", "pitch_deg", "roll_deg"),
+    "equirectangular": ("yaw_deg",),
+}
+
+
+def _refuse_unknown_fields(d: dict, model: str) -> None:
+    """A one-line ValueError for the first field the model does not read (``_``-prefixed: comments)."""
+    import difflib
+
+    known = ("model", "width", "height", "rotation") + CAMERA_FIELDS[model]
+    for key in d:
+        if str(key).startswith("_") or key in known:
+            continue
+        near = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        _fail(str(key), f"unknown field for model {model!r}",
+              f"{hint}fields of {model}: {', '.join(known)} (prefix a comment with '_')")
+
+
 CAMERA_MODELS = {
     "pinhole": _pinhole,
     "fisheye-equidistant": _fisheye_equidistant,
@@ -117,8 +140,10 @@ CAMERA_MODELS = {
 def camera_from_dict(d: dict):
     """A camera from a scene file's ``camera`` object (``scene-format.md``).
 
-    Unknown extra fields are ignored (the format may grow). Any problem raises
-    ``ValueError`` with one line naming the field and how to fix it.
+    A field the model does not read (:data:`CAMERA_FIELDS`) is refused with the nearest
+    known name suggested (a misspelt ``nort_deg`` would otherwise be ignored); fields starting
+    with ``_`` are comments. Any problem raises ``ValueError`` with one line naming the
+    field and how to fix it.
 
     Example:
         >>> cam = camera_from_dict({"model": "pinhole", "width": 320, "height": 240,
@@ -135,6 +160,7 @@ def camera_from_dict(d: dict):
         _fail("model", "missing", f'add "model": one of {names}')
     if model not in CAMERA_MODELS:
         _fail("model", f"unknown model {model!r}", f"use one of {names}")
+    _refuse_unknown_fields(d, model)
     return CAMERA_MODELS[model](d)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_exr", "write_png_srgb", "write_text_atomic", "write_atomic", "encode_srgb", "auto_exposure",
+__all__ = ["write_exr", "write_png_srgb", "write_text_atomic", "write_atomic", "new_file_mode", "encode_srgb", "auto_exposure",
            "OutputExistsError"]
 
 
@@ -73,11 +73,19 @@ def write_atomic(path, write, *, overwrite: bool = False) -> Path:
     os.close(fd)
     try:
         write(tmp_name)
+        os.chmod(tmp_name, new_file_mode())  # mkstemp makes 0600; outputs get the usual 0666 & ~umask
         os.replace(tmp_name, path)
     finally:
         if os.path.exists(tmp_name):
             os.unlink(tmp_name)
     return path
+
+
+def new_file_mode() -> int:
+    """The permission bits of a newly created file under the current umask (``0o666 & ~umask``; 0644 for umask 022)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def write_text_atomic(path, text: str, *, overwrite: bool = False) -> Path:

@@ -25,7 +25,7 @@ Input: ``raw_bayer_rggb_1600x1200.png`` (8-bit raw RGGB; R at [0,0], B at [1,1])
   image, the sun from the capture time and place, ``color.space``
   ``linear-srgb``. The sensor (IDS UI-155xLE-C) has no sensitivity set in
   colour-science, so its raw RGB is treated as approximately linear sRGB;
-  the digitized QE curves are listed under ``camera_qe`` for a later,
+  the digitized QE curves are listed under ``_camera_qe`` (a comment key: not read by the fit) for a later,
   better colour model.
 
 Geometry. metadata.json's world frame is x = north, y = west, z = up, with
@@ -222,7 +222,7 @@ def convert(out_dir, src=DEFAULT_SRC) -> dict:
         "color": {"space": "linear-srgb", "encoding": "linear"},
         "mask": png.name,
         "calibrated": False,
-        "camera_qe": qe,
+        "_camera_qe": qe,
         "_note": ("Haifa all-sky frame (IDS UI-155xLE-C raw RGGB, 8-bit, 164.2 us). 2x2 binned, black level "
                   f"{black} DN subtracted, /255. Raw camera RGB treated as linear sRGB (approximation). "
                   "rotation has det -1: the raw frame is mirrored (see examples/haifa_allsky_to_linear.py)."),

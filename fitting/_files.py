@@ -21,6 +21,7 @@ import os
 import pathlib
 import tempfile
 
+import atmos_jax
 import numpy as np
 
 from ._errors import InputError
@@ -30,13 +31,15 @@ __all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256"]
 
 @contextlib.contextmanager
 def atomic_path(path, suffix: str = ".tmp"):
-    """Yield a temporary path next to ``path``; on success it replaces ``path`` (``os.replace``)."""
+    """Yield a temporary path next to ``path``; on success it replaces ``path`` (``os.replace``) with the
+    permissions of a new file (``0666 & ~umask``)."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         yield pathlib.Path(tmp)
+        os.chmod(tmp, atmos_jax.new_file_mode())  # mkstemp makes 0600: results are readable like any new file
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

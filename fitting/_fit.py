@@ -26,7 +26,7 @@ import numpy as np
 from ._diagnostics import diagnose, linearize
 from ._fit_quality import assess_fit
 from ._least_squares import make_args, solve
-from ._observation import NoiseModel
+from ._observation import NoiseModel, check_observation
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values
 from ._result import FitResult, provenance
 
@@ -75,6 +75,7 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     t0 = time.perf_counter()
     noise = noise if noise is not None else NoiseModel()
     fp = FreeParameters.from_names(free)
+    check_observation(obs, len(fp.names))  # the fronts check first, before model choice; API callers here
     fixed_all = dict(DEFAULT_FIXED, **canonical_values(fixed))
     start_all = dict(DEFAULT_START, **{k: v for k, v in fixed_all.items() if k not in fp.names and k != "c"})
     start_all.update(canonical_values(start))

@@ -21,7 +21,7 @@ from ._fit import DEFAULT_FREE_ABSOLUTE, fit_observation, require_float64
 from ._fit_spectra import DEFAULT_MS_ABSOLUTE
 from ._io_aeronet import AeronetSequence, find_sequence, load_aeronet_sequences
 from ._model_choice import auto_model_directions, is_auto, multiple_scattering_words, with_multiple_scattering
-from ._observation import NoiseModel, spectra_observation
+from ._observation import NoiseModel, check_observation, spectra_observation
 from ._parameters import parse_free
 from ._radiance_units import ABSOLUTE_UNITS, fractional_day_of_year, unit_scale
 from ._result import FitResult
@@ -39,7 +39,7 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                 noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = AERONET_ROBUST,
                 sun_cone_deg: float = AERONET_MIN_SCATTERING_DEG, fixed=None, max_steps: int = 100,
                 channels_nm=AERONET_CHANNELS_NM, multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE,
-                ssa=None, inputs: dict | None = None, argv=None) -> list[FitResult]:
+                ssa=None, inputs: dict | None = None, argv=None, on_checked=None) -> list[FitResult]:
     """Fit AERONET almucantar/principal-plane sequences (all wavelengths together, absolute radiances).
 
     Args:
@@ -55,6 +55,8 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
             product used as an INPUT, labelled so in notes and ``observation["ssa_source"]``; 1 with a note
             when no inversion matched).
         inputs: {file: sha256} for provenance when sequences are given (a path records itself).
+        on_checked: called with no argument once every sequence passed its checks, before anything
+            is compiled.
 
     Returns:
         One :class:`FitResult` per sequence, with ``reference`` holding AERONET's own
@@ -73,29 +75,43 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
     if not seqs:
         raise InputError("the AERONET file holds no complete scan sequence", "give another file")
     names = parse_free(free) if free is not None else DEFAULT_FREE_ABSOLUTE
+    for q in seqs:
+        if q.damaged_lines:
+            (lineno, problem), more = q.damaged_lines[0], len(q.damaged_lines) - 1
+            raise InputError(f"the AERONET sequence starting {q.start_time.isoformat()} has a damaged row ({problem}"
+                             f"{f'; {more} more' if more else ''}), so its scans are incomplete",
+                             "download the file again, or fit another sequence (--time)")
     base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=True)
     keep_nm = None if channels_nm is None else {int(c) for c in channels_nm}
-    scans = [_aeronet_points(q, keep_nm) for q in seqs]  # (points, view dirs, sun dirs) per sequence
-    choice, choice_notes = None, []
-    if is_auto(model):
-        # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
-        base, choice = auto_model_directions(base, np.concatenate([vd for _, vd, _ in scans]),
-                                             np.concatenate([sd for _, _, sd in scans]),
-                                             np.unique(np.concatenate([p["wavelength_nm"] for p, _, _ in scans])),
-                                             choice_notes, multiple_scattering=ms_mode)
-    out = []
-    for q, (p, view_dirs, sun_dirs) in zip(seqs, scans):
-        notes = choice_notes + [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; "
-                                "each scan uses its own sun zenith"]
+    # every sequence's data are built and checked before anything is compiled
+    prepared = []
+    for q in seqs:
+        p, view_dirs, sun_dirs = _aeronet_points(q, keep_nm)
+        notes = [f"AERONET {q.kind} sequence starting {q.start_time.isoformat()} at {q.site.name}; "
+                 "each scan uses its own sun zenith"]
         scale, _ = unit_scale(ABSOLUTE_UNITS, fractional_day_of_year(q.start_time), bandwidth_nm, notes)
         n_rows = len(np.unique(np.round(np.concatenate([view_dirs, sun_dirs], axis=1), 9), axis=0))
         obs, info = spectra_observation(p["wavelength_nm"], view_dirs, sun_dirs, p["radiance"], scale_per_nm=scale,
                                         noise=noise, exposure="fixed", robust=robust, sun_cone_deg=sun_cone_deg,
                                         pad_to=-(-n_rows // 64) * 64)  # padded: sequences reuse the compiled solver
+        names_q, fixed_q, ssa_source = aeronet_ssa(ssa, q, names, fixed, notes)
+        check_observation(obs, len(names_q), f"radiance (sequence {q.start_time.isoformat()})")
+        prepared.append((q, p, view_dirs, sun_dirs, obs, info, notes, names_q, fixed_q, ssa_source))
+    if on_checked is not None:
+        on_checked()
+    choice, choice_notes = None, []
+    if is_auto(model):
+        # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
+        base, choice = auto_model_directions(base, np.concatenate([item[2] for item in prepared]),
+                                             np.concatenate([item[3] for item in prepared]),
+                                             np.unique(np.concatenate([item[1]["wavelength_nm"] for item in prepared])),
+                                             choice_notes, multiple_scattering=ms_mode)
+    out = []
+    for q, _, _, _, obs, info, notes, names_q, fixed_q, ssa_source in prepared:
+        notes = choice_notes + notes
         notes.append(f"fitted channels {', '.join(info.channel_names)}; scattering angles < {sun_cone_deg:g} deg "
                      f"masked; robust loss {robust}; multiple scattering {multiple_scattering_words(base)}")
         mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
-        names_q, fixed_q, ssa_source = aeronet_ssa(ssa, q, names, fixed, notes)
         facts = {"ssa_source": ssa_source, "units": ABSOLUTE_UNITS, "bandwidth_nm": bandwidth_nm,
                  "sun_cone_deg": sun_cone_deg, "channels_nm": None if keep_nm is None else sorted(keep_nm),
                  "site": vars(q.site), "kind": q.kind,

@@ -31,7 +31,7 @@ from ._files import file_sha256
 from ._fit import DEFAULT_FREE_IMAGE, WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G, fit_observation, require_float64
 from ._io_image import SkyImage, read_image, read_mask, validate_image
 from ._model_choice import auto_model, image_model, is_auto, with_multiple_scattering
-from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, image_observation
+from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, image_observation
 from ._parameters import parse_free
 from ._result import FitResult, ImageFit
 from ._scene import Scene, load_scene
@@ -134,7 +134,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
               robust_scale: float = 3.0, max_pixels: int = DEFAULT_MAX_PIXELS,
               sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0, fixed=None, start=None,
               max_steps: int = 100, seed: int = 0, ssa=None, multiple_scattering: str | None = "auto",
-              argv=None) -> FitResult:
+              argv=None, on_checked=None) -> FitResult:
     """Fit a sky photograph (uncalibrated unless the scene says ``"calibrated": true``).
 
     Args:
@@ -150,6 +150,8 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
         max_pixels: pixel budget (subsampled, seeded); sun_cone_deg: masked radius around the sun.
         ssa: None (fixed at 1 or ``fixed["aerosol_ssa"]``), a value in (0, 1] (fixed), or ``"free"``
             (degenerate with the exposure of an uncalibrated photo: a warning says so).
+        on_checked: called with no argument once the inputs passed every check, before anything
+            is compiled (the CLI prints its progress line there, so bad input stays one line).
 
     Returns:
         :class:`FitResult` with ``image`` set (``result.observation_info.mask`` marks the pixels used).
@@ -187,6 +189,9 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
     if ssa_note:
         notes.append(ssa_note)
+    check_observation(obs, len(free), "pixel")
+    if on_checked is not None:
+        on_checked()
     base, ms_mode = with_multiple_scattering(model, multiple_scattering)
     if "ground_albedo" in free:
         if ms_mode == "keep" and base.multiple_scattering == "none":

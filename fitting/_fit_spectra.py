@@ -18,7 +18,7 @@ import numpy as np
 from ._fit import DEFAULT_FREE_ABSOLUTE, DEFAULT_FREE_RELATIVE, fit_observation, require_float64
 from ._io_spectra import SkySpectra, read_sky_spectra_csv
 from ._model_choice import auto_model_directions, is_auto, multiple_scattering_words, with_multiple_scattering
-from ._observation import DEFAULT_SUN_CONE_DEG, NoiseModel, spectra_observation
+from ._observation import DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, spectra_observation
 from ._parameters import parse_free
 from ._radiance_units import fractional_day_of_year, unit_scale
 from ._result import FitResult
@@ -36,7 +36,8 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
                 noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001), robust: str = "none",
                 robust_scale: float = 3.0, sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0,
                 fixed=None, start=None, max_steps: int = 100,
-                multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE, ssa=None, argv=None) -> FitResult:
+                multiple_scattering: str | None = DEFAULT_MS_ABSOLUTE, ssa=None, argv=None,
+                on_checked=None) -> FitResult:
     """Fit sky radiance spectra (CSV path or ``SkySpectra``) with a scene giving sun and units.
 
     ``bandwidth_nm``: the spectral averaging width used for the solar irradiance
@@ -46,13 +47,15 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     absolute data and a model given by name) or a fixed setting; None or relative data keep
     the named model's setting.
     ``ssa``: None (fixed at 1 or ``fixed["aerosol_ssa"]``), a value in (0, 1] (fixed), or ``"free"``.
+    ``on_checked``: called with no argument once the inputs passed every check, before anything is compiled.
     """
     require_float64()
     import atmos_jax
 
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     sp = spectra if isinstance(spectra, SkySpectra) else read_sky_spectra_csv(spectra)
-    bw = float(bandwidth_nm if bandwidth_nm is not None else sc.extra.get("bandwidth_nm", 10.0))
+    bw = float(bandwidth_nm if bandwidth_nm is not None else sc.bandwidth_nm if sc.bandwidth_nm is not None
+               else 10.0)
     notes = []
     scale, exposure = unit_scale(sc.radiance_units, fractional_day_of_year(sc.time_utc), bw, notes)
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
@@ -65,6 +68,9 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     obs, info = spectra_observation(sp.wavelength_nm, view_dirs, sun_dirs, sp.radiance, sigma=sp.sigma,
                                     scale_per_nm=scale, noise=noise, exposure=exposure, robust=robust,
                                     robust_scale=robust_scale, sun_cone_deg=sun_cone_deg)
+    check_observation(obs, len(free), "radiance")
+    if on_checked is not None:
+        on_checked()
     base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=exposure == "fixed")
     choice = None
     if is_auto(model):

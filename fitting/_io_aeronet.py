@@ -145,6 +145,8 @@ class AeronetSequence:
     site: AeronetSite
     kind: str
     inversion: AeronetInversion | None = None
+    #: (line number, problem) of damaged file rows inside this sequence (see :func:`load_aeronet_sequences`)
+    damaged_lines: tuple = ()
 
     @property
     def start_time(self) -> datetime:
@@ -207,12 +209,14 @@ def _read_lines(path, what: str) -> tuple[pathlib.Path, list]:
     return p, lines
 
 
-def read_aeronet_sky(path) -> list[AeronetScan]:
+def read_aeronet_sky(path, damaged: list | None = None) -> list[AeronetScan]:
     """Read an AERONET V2 raw almucantar (.alm) or principal-plane (.ppl) file.
 
     Returns one :class:`AeronetScan` per data row, in file order. The kind
     comes from header line 3 ("Almucantars" / "Principle Planes"), else the
-    extension. Rows with a wrong number of cells raise InputError.
+    extension. A damaged row (wrong number of cells, a bad date or a non-number:
+    a truncated or edited file) raises InputError; with a ``damaged`` list it is
+    skipped and ``(line number, problem)`` is appended to the list instead.
     """
     p, lines = _read_lines(path, "AERONET sky")
     title = lines[2].lower()
@@ -235,15 +239,21 @@ def read_aeronet_sky(path) -> list[AeronetScan]:
         if not line.strip():
             continue
         cells = line.split(",")
-        if len(cells) != ncol:
-            raise InputError(f"AERONET file {p.name} line {lineno} has {len(cells)} cells, the header {ncol}",
-                             "the file is truncated or edited; download it again")
-        t = _time(cells[0], cells[1], p, lineno)
         try:
-            vals = np.array([float(c) for c in cells[2:]])
-        except ValueError:
-            raise InputError(f"AERONET file {p.name} line {lineno} has a non-numeric value",
-                             "download the file again") from None
+            if len(cells) != ncol:
+                raise InputError(f"AERONET file {p.name} line {lineno} has {len(cells)} cells, the header {ncol}",
+                                 "the file is truncated or edited; download it again")
+            t = _time(cells[0], cells[1], p, lineno)
+            try:
+                vals = np.array([float(c) for c in cells[2:]])
+            except ValueError:
+                raise InputError(f"AERONET file {p.name} line {lineno} has a non-numeric value",
+                                 "download the file again") from None
+        except InputError as e:
+            if damaged is None:
+                raise
+            damaged.append((lineno, e.problem if hasattr(e, "problem") else str(e)))
+            continue
         wl = vals[0] * 1000.0
         sza = float(vals[1])
         rad = vals[2:]
@@ -406,11 +416,22 @@ def _merge_inversions(invs: list) -> list:
 def load_aeronet_sequences(path, max_gap_s: float = 600.0, match_s: float = 60.0) -> list[AeronetSequence]:
     """Read a .alm/.ppl file, group its sequences and attach the inversions found in
     the same folder (``*.ssa`` and total-mode ``*.pfn``; ``_fine``/``_coarse``/``_bck``
-    files are skipped), matched by time within ``match_s`` seconds."""
+    files are skipped), matched by time within ``match_s`` seconds.
+
+    Damaged rows (a truncated or edited file) do not stop the others: each is recorded in
+    the ``damaged_lines`` of the sequence it falls in (the last one starting above it), and
+    fitting that sequence is refused while the intact ones fit."""
     p = pathlib.Path(path)
-    scans = read_aeronet_sky(p)
+    damaged: list = []
+    scans = read_aeronet_sky(p, damaged)
     invs = []
     for f in sorted(p.parent.glob("*")):
         if f.suffix.lower() in (".ssa", ".pfn") and not re.search(r"_(fine|coarse|bck)$", f.stem):
             invs += read_aeronet_inversion(f)
-    return group_sequences(scans, max_gap_s=max_gap_s, inversions=_merge_inversions(invs), match_s=match_s)
+    seqs = group_sequences(scans, max_gap_s=max_gap_s, inversions=_merge_inversions(invs), match_s=match_s)
+    for lineno, problem in damaged:  # a damaged row belongs to the last sequence starting above it in the file
+        before = [q for q in seqs if min(s.line for s in q.scans) < lineno]
+        if before:
+            q = max(before, key=lambda q: min(s.line for s in q.scans))
+            q.damaged_lines = q.damaged_lines + ((lineno, problem),)
+    return seqs

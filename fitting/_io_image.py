@@ -35,7 +35,7 @@ class SkyImage:
     Attributes
     ----------
     pixels : ndarray float64 (H, W, 3)
-        Linear RGB (alpha dropped). Non-finite values are left as read; see ``nonfinite``.
+        Linear RGB. Non-finite values are left as read; see ``nonfinite``.
     saturated : ndarray bool (H, W)
         Any channel at the format's maximum (8/16-bit) or >= ``saturation_level``.
     nonfinite : ndarray bool (H, W)
@@ -52,6 +52,10 @@ class SkyImage:
         File and the hex SHA-256 of its bytes (provenance).
     attributes : dict
         Metadata attributes of the file (e.g. EXR header fields), name -> value.
+    transparent : ndarray bool (H, W)
+        Pixels whose alpha channel (when the file has one) is below fully opaque: transparent
+        pixels are no sky, and partly transparent ones carry colours blended with (or
+        premultiplied by) something else. :func:`validate_image` leaves them out of the fit.
     """
 
     pixels: np.ndarray
@@ -64,6 +68,7 @@ class SkyImage:
     path: pathlib.Path
     sha256: str
     attributes: dict = field(default_factory=dict)
+    transparent: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -191,6 +196,7 @@ def read_image(path, encoding: str | None = None, saturation_level: float | None
         values = rgb.astype(np.float64) / vmax
     else:
         raise InputError(f"image {p.name} stores {dtype} values", "save it as 8/16-bit integer or float")
+    transparent = _transparent(arr, spec)
     enc = encoding or ("linear" if is_float else "srgb")
     nonfinite = ~np.all(np.isfinite(values), axis=2)
     if enc == "srgb":
@@ -201,7 +207,19 @@ def read_image(path, encoding: str | None = None, saturation_level: float | None
             saturated |= np.any(values >= float(saturation_level), axis=2)
     return SkyImage(pixels=values, saturated=saturated, nonfinite=nonfinite, bit_depth=bit_depth,
                     is_float=is_float, format=fmt, encoding=enc, path=p, sha256=file_sha256(p),
-                    attributes=_attributes(spec))
+                    attributes=_attributes(spec), transparent=transparent)
+
+
+def _transparent(arr: np.ndarray, spec) -> np.ndarray:
+    """(H, W) True where the file's alpha channel is below fully opaque (all False without alpha)."""
+    names = [n.upper() for n in spec.channelnames]
+    alpha = spec.alpha_channel if spec.alpha_channel >= 0 else (names.index("A") if "A" in names else -1)
+    if alpha < 0 or alpha >= arr.shape[2]:
+        return np.zeros(arr.shape[:2], bool)
+    a = arr[:, :, alpha]
+    full = _INT_MAX.get(str(a.dtype), 1.0)
+    with np.errstate(invalid="ignore"):
+        return ~(a.astype(np.float64) >= 0.999 * full)
 
 
 def image_shape(path) -> tuple[int, int]:
@@ -253,7 +271,7 @@ def validate_image(image: SkyImage, mask: np.ndarray | None = None, min_pixels: 
     """Check that an image has enough usable pixels; return the usable mask.
 
     Usable = inside ``mask`` (if given), finite in every channel, not
-    saturated. Raises InputError when the image is all non-finite, all
+    saturated, and opaque where the file has an alpha channel. Raises InputError when the image is all non-finite, all
     saturated, entirely black (no positive value), or has fewer than
     ``min_pixels`` usable pixels.
 
@@ -267,6 +285,12 @@ def validate_image(image: SkyImage, mask: np.ndarray | None = None, min_pixels: 
         raise InputError(f"mask is {inside.shape[1]}x{inside.shape[0]} but {name} is "
                          f"{image.shape[1]}x{image.shape[0]}", "give a mask of the image's size")
     n_in = int(inside.sum())
+    if image.transparent is not None and image.transparent.any():
+        inside = inside & ~image.transparent
+        if not inside.any():
+            raise InputError(f"{name}: its alpha channel marks every pixel{' inside the mask' if mask is not None else ''} "
+                             "as transparent", "save the sky opaque (alpha 1 where there is sky), or drop the alpha "
+                             "channel")
     finite = inside & ~image.nonfinite
     if not finite.any():
         raise InputError(f"{name} has no finite pixel{' inside the mask' if mask is not None else ''} "

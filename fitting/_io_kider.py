@@ -218,7 +218,7 @@ def kider_to_csv(folder, out_dir, name: str | None = None, **kw) -> tuple[pathli
         "sun": {"time": scan.time_utc.strftime("%Y-%m-%dT%H:%M:%SZ"), "latitude_deg": scan.latitude_deg,
                 "longitude_deg": scan.longitude_deg},
         "radiance_units": "W m-2 sr-1 nm-1",
-        "data": csv_path.name,
+        "_data": csv_path.name,
         "_note": (f"Kider et al. 2014 scan {scan.name} (local EDT, UTC{scan.utc_offset_hours:+g} h); "
                   f"sun at the scan start: zenith {scan.sun_zenith_deg:.2f}, azimuth {scan.sun_azimuth_deg:.2f} "
                   "deg (geometric); the scan lasts ~5 min and the measured sun azimuth is known to be offset; "

@@ -40,7 +40,7 @@ from jaxtyping import Array, Float
 from ._errors import InputError
 
 __all__ = ["Observation", "ObservationInfo", "NoiseModel", "EXPOSURE_MODES",
-           "ROBUST_LOSSES", "image_observation", "spectra_observation", "pad_rows"]
+           "ROBUST_LOSSES", "image_observation", "spectra_observation", "pad_rows", "check_observation"]
 
 EXPOSURE_MODES = ("fixed", "global", "per-channel")
 ROBUST_LOSSES = ("none", "huber", "cauchy")
@@ -134,6 +134,45 @@ class NoiseModel:
         return dataclasses.asdict(self)
 
 
+def check_observation(obs: Observation, n_free: int, what: str = "data") -> None:
+    """Refuse data that cannot constrain a fit, before anything is compiled (one-line InputError).
+
+    * fewer used values than the free parameters plus the fitted exposure factors plus one
+      (the fit would be undetermined, its errors meaningless);
+    * every used value zero (a black frame, a wrong column);
+    * radiance negative beyond noise: more than 1 % of the used values (and more than one) below
+      -3 sigma, or no positive value at all (a sign error, wrong units, an unsubtracted black level).
+      Negative values within the noise (dark, noisy samples) are kept.
+
+    Example:
+        >>> obs = _build({"view_dirs": np.zeros((2, 3)), "sun_dirs": np.zeros((2, 3)),
+        ...               "observed": np.ones((2, 1)), "sigma": np.ones((2, 1)), "weight": np.ones((2, 1)),
+        ...               "scale": np.ones((2, 1))}, "global", "none", 3.0)
+        >>> check_observation(obs, 2)
+        Traceback (most recent call last):
+        ...
+        fitting._errors.InputError: only 2 usable data values for 2 free parameters and 1 exposure factor: the fit is undetermined; fix: give more data (unmasked samples, a larger pixel budget) or free fewer parameters
+    """
+    used = np.asarray(obs.weight) > 0
+    y = np.asarray(obs.observed)[used]
+    sigma = np.asarray(obs.sigma)[used]
+    n = int(y.size)
+    n_exposure = {"fixed": 0, "global": 1, "per-channel": int(np.asarray(obs.weight).shape[1])}[obs.exposure]
+    if n < n_free + n_exposure + 1:
+        exposure = f" and {n_exposure} exposure factor{'s' if n_exposure > 1 else ''}" if n_exposure else ""
+        raise InputError(f"only {n} usable {what} value{'s' if n != 1 else ''} for {n_free} free parameter"
+                         f"{'s' if n_free != 1 else ''}{exposure}: the fit is undetermined",
+                         "give more data (unmasked samples, a larger pixel budget) or free fewer parameters")
+    if not np.any(y != 0):
+        raise InputError(f"every usable {what} value is zero", "check the file (a black frame, the wrong column, "
+                         "a missing scale factor)")
+    negative = int(np.sum(y < -3.0 * sigma))
+    if not np.any(y > 0) or (negative > 1 and negative > 0.01 * n):
+        raise InputError(f"{negative} of {n} usable {what} values are negative beyond 3 sigma (lowest {y.min():.4g}); "
+                         "radiance cannot be negative", "check the sign, the units and the black level (dark "
+                         "frame) of the data")
+
+
 def pad_rows(arrays: dict, n_rows: int) -> dict:
     """Pad (N, ...) arrays to ``n_rows`` rows: directions to the zenith, weights to 0, sigma/scale to 1."""
     n = arrays["observed"].shape[0]
@@ -177,6 +216,9 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
     Raises:
         InputError: fewer than 8 pixels survive the masks.
     """
+    if isinstance(max_pixels, bool) or not isinstance(max_pixels, (int, np.integer)) or max_pixels < 1:
+        raise InputError(f"the pixel budget is {max_pixels!r}, not a positive whole number",
+                         "give max_pixels (--max-pixels) of at least a few hundred, e.g. 4096")
     pix = np.asarray(pixels, float)
     h, w, nch = pix.shape
     dirs = np.asarray(view_dirs, float).reshape(h, w, 3)
@@ -221,6 +263,22 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
     return _build(arrays, exposure, robust, robust_scale), info
 
 
+def _refuse_duplicates(row: np.ndarray, col: np.ndarray, wls: np.ndarray, key: np.ndarray) -> None:
+    """InputError when two samples share a view direction, sun direction and wavelength."""
+    flat = row.astype(np.int64) * wls.size + col
+    values, counts = np.unique(flat, return_counts=True)
+    if np.any(counts > 1):
+        first = int(values[np.argmax(counts > 1)])
+        r, c = divmod(first, wls.size)
+        v = key[r, :3]
+        zen = np.degrees(np.arccos(np.clip(v[2], -1.0, 1.0)))
+        azi = np.degrees(np.arctan2(v[0], v[1])) % 360.0
+        raise InputError(f"{int(np.sum(counts - 1))} sample(s) repeat a direction and wavelength already given "
+                         f"(e.g. {wls[c]:g} nm at view zenith {zen:.2f} deg, azimuth {azi:.2f} deg), which would "
+                         "count one measurement twice", "average repeated measurements into one row (with their "
+                         "sigma), or drop the duplicates")
+
+
 def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=None, scale_per_nm=None,
                         noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001),
                         exposure: str = "fixed", robust: str = "none", robust_scale: float = 3.0,
@@ -257,6 +315,7 @@ def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=N
     row = row.reshape(-1)
     n, c = uniq.shape[0], wls.size
     obs, wt = np.zeros((n, c)), np.zeros((n, c))
+    _refuse_duplicates(row, col, wls, uniq)
     obs[row, col] = y
     wt[row, col] = 1.0
     if sg is None:

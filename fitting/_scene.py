@@ -27,16 +27,43 @@ from typing import Any
 from ._errors import InputError
 from ._solar_position import parse_time_utc, solar_position
 
-__all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS"]
+__all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS", "refuse_unknown_keys"]
 
 #: "model": the image's channels are the fit model's own (an ``atmos-render`` output; see ``_render_sidecar``)
 COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera", "model")
 ENCODINGS = ("linear", "srgb")
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
 _KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
-          "toa_spectrum", "airmass", "ground_albedo"}
+          "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm"}
 _SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
 _SUN_TIME_KEYS = {"time", "latitude_deg", "longitude_deg", "altitude_m"}
+_SUN_KEYS = _SUN_ANGLE_KEYS | _SUN_TIME_KEYS | {"refraction"}
+_COLOR_KEYS = {"space", "encoding", "camera"}
+
+
+def refuse_unknown_keys(block: dict, known, where: str) -> dict:
+    """The ``_``-prefixed keys of ``block`` (comments, kept unread); InputError naming the first unknown key.
+
+    A misspelt key would otherwise be ignored silently (``"masks"`` for ``"mask"``), so every key
+    is either known or a comment starting with ``_``; the error suggests the nearest known name.
+
+    Example:
+        >>> refuse_unknown_keys({"mask": "m.png", "_note": "cloudy"}, {"mask"}, "scene")
+        {'_note': 'cloudy'}
+    """
+    import difflib
+
+    comments = {}
+    for key, value in block.items():
+        if str(key).startswith("_"):
+            comments[key] = value
+        elif key not in known:
+            near = difflib.get_close_matches(str(key), sorted(known), n=1, cutoff=0.5)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise InputError(f"{where}: unknown key {key!r}",
+                             f"{hint}known keys: {', '.join(sorted(known))}; prefix a comment with '_' "
+                             "(e.g. \"_note\") to keep it unread")
+    return comments
 
 
 @dataclass
@@ -72,9 +99,12 @@ class Scene:
         literal "transmittance" when the data are already normalised.
     airmass : float or None
         Relative optical air mass (>= 1) for direct-beam data.
+    bandwidth_nm : float or None
+        Spectral averaging width (nm) for absolute spectra (``fit_spectra``'s default 10 when None).
     extra : dict
-        Unknown top-level fields (kept, not interpreted); unknown keys of the
-        sun/color blocks under ``extra["sun"]`` / ``extra["color"]``.
+        Comments: top-level keys starting with ``_`` (kept, not interpreted); those of the
+        sun/color blocks under ``extra["sun"]`` / ``extra["color"]``. Any other unknown key
+        is refused (:func:`refuse_unknown_keys`).
     path : pathlib.Path or None
         The scene file (None when built from overrides only).
     raw : dict
@@ -98,6 +128,7 @@ class Scene:
     toa_spectrum: pathlib.Path | str | None = None
     airmass: float | None = None
     ground_albedo: float | None = None
+    bandwidth_nm: float | None = None
     extra: dict = field(default_factory=dict)
     path: pathlib.Path | None = None
     raw: dict = field(default_factory=dict)
@@ -113,7 +144,8 @@ class Scene:
             "mask": str(self.mask) if self.mask is not None else None,
             "calibrated": self.calibrated, "radiance_units": self.radiance_units,
             "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
-            "airmass": self.airmass, "ground_albedo": self.ground_albedo, "path": str(self.path) if self.path else None,
+            "airmass": self.airmass, "ground_albedo": self.ground_albedo, "bandwidth_nm": self.bandwidth_nm,
+            "path": str(self.path) if self.path else None,
         }
         if self.time_utc is not None:
             d["sun"].update(time=self.time_utc.isoformat().replace("+00:00", "Z"),
@@ -190,9 +222,9 @@ def _sun(raw: dict, scene: Scene, where: str) -> None:
                          'write "sun": {"zenith_deg": 50, "azimuth_deg": 135}')
     has_angles = bool(set(sun) & _SUN_ANGLE_KEYS)
     has_time = bool(set(sun) & {"time", "latitude_deg", "longitude_deg"})
-    unknown = {k: v for k, v in sun.items() if k not in _SUN_ANGLE_KEYS | _SUN_TIME_KEYS | {"refraction"}}
-    if unknown:
-        scene.extra["sun"] = unknown
+    comments = refuse_unknown_keys(sun, _SUN_KEYS, f"{where}: sun")
+    if comments:
+        scene.extra["sun"] = comments
     if has_angles and has_time:
         raise InputError(f"{where}: the sun gives both angles (zenith_deg/azimuth_deg) and time/place, "
                          "which may contradict each other", "keep only one of the two forms")
@@ -257,9 +289,9 @@ def _color(raw: dict, scene: Scene, where: str) -> None:
             near = difflib.get_close_matches(cam, known, n=3, cutoff=0.3)
             raise InputError(f"{where}: camera sensitivities {cam!r} are not known to colour-science",
                              f"use one of {', '.join(near or known[:5])}, ... (colour.MSDS_CAMERA_SENSITIVITIES)")
-    unknown = {k: v for k, v in color.items() if k not in ("space", "encoding", "camera")}
-    if unknown:
-        scene.extra["color"] = unknown
+    comments = refuse_unknown_keys(color, _COLOR_KEYS, f"{where}: color")
+    if comments:
+        scene.extra["color"] = comments
     scene.color_space, scene.color_encoding, scene.color_camera = space, enc, cam
 
 
@@ -309,7 +341,13 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
                          'pass e.g. {"sun": {"zenith_deg": 40, "azimuth_deg": 180}}')
     raw = _merge(base, overrides or {})
     scene = Scene(path=p, raw=raw)
-    scene.extra.update({k: v for k, v in raw.items() if k not in _KNOWN})
+    scene.extra.update(refuse_unknown_keys(raw, _KNOWN, where))
+    if raw.get("bandwidth_nm") is not None:
+        bw = _number(raw["bandwidth_nm"], f"{where}: bandwidth_nm", "give the spectral averaging width in nm")
+        if not 0.0 < bw <= 200.0:
+            raise InputError(f"{where}: bandwidth_nm {bw:g} is outside (0, 200] nm",
+                             "give the instrument's spectral width in nm, e.g. 10")
+        scene.bandwidth_nm = bw
 
     am = raw.get("airmass")
     if am is not None:

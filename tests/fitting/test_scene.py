@@ -28,12 +28,12 @@ def test_doc_example(tmp_path):
     json.dumps(s.to_dict())
 
 
-def test_sun_from_time_and_extra_fields(tmp_path):
+def test_sun_from_time_and_comment_fields(tmp_path):
     obj = {"sun": {"time": "2013-05-27T15:45:00Z", "latitude_deg": 42.443449, "longitude_deg": -76.481962},
-           "radiance_units": "W m-2 sr-1 nm-1", "my_note": 3}
+           "radiance_units": "W m-2 sr-1 nm-1", "_note": 3}
     s = load_scene(_write(tmp_path, obj))
     assert s.sun_source == "time" and abs(s.sun_zenith_deg - 26.6) < 0.06 and abs(s.sun_azimuth_deg - 136.1) < 0.05
-    assert s.radiance_units == "W m-2 sr-1 nm-1" and s.extra == {"my_note": 3}
+    assert s.radiance_units == "W m-2 sr-1 nm-1" and s.extra == {"_note": 3}
     assert s.to_dict()["sun"]["time"] == "2013-05-27T15:45:00Z"
 
 
@@ -53,7 +53,8 @@ def test_overrides_win(tmp_path):
     (None, "no sun position"),
     ({"zenith_deg": 50, "azimuth_deg": 1, "time": "2013-05-27T15:45:00Z", "latitude_deg": 1, "longitude_deg": 1},
      "both angles"),
-    ({"zenith": 50}, "neither"),
+    ({}, "neither"),
+    ({"zenith": 50}, "unknown key 'zenith'; fix: did you mean 'zenith_deg'"),
     ({"zenith_deg": 50}, "lacks azimuth_deg"),
     ({"time": "2013-05-27T15:45:00Z", "latitude_deg": 1}, "lacks longitude_deg"),
     ({"zenith_deg": 200, "azimuth_deg": 0}, r"outside \[0, 180\]"),
@@ -109,3 +110,35 @@ def test_color_camera_units_errors(tmp_path):
         load_scene(overrides={**BASE, "radiance_units": "W/m2"})
     s = load_scene(overrides={**BASE, "calibrated": True, "radiance_units": "per_toa_irradiance"})
     assert s.calibrated and s.radiance_units == "per_toa_irradiance"
+
+
+@pytest.mark.parametrize("obj, key, suggestion", [
+    ({"masks": "m.png"}, "'masks'", "'mask'"),
+    ({"colour": {"space": "srgb"}}, "'colour'", "'color'"),
+    ({"sun": {"zenith_deg": 40, "azimuth_deg": 180, "zenit_deg": 3}}, "'zenit_deg'", "'zenith_deg'"),
+    ({"color": {"spaces": "srgb"}}, "'spaces'", "'space'"),
+])
+def test_unknown_keys_are_refused_with_the_nearest_name(tmp_path, obj, key, suggestion):
+    base = {"sun": {"zenith_deg": 40, "azimuth_deg": 180}}
+    with pytest.raises(InputError) as err:
+        load_scene(_write(tmp_path, {**base, **obj}))
+    text = str(err.value)
+    assert "\n" not in text and f"unknown key {key}" in text and f"did you mean {suggestion}" in text
+
+
+def test_camera_fields_the_model_does_not_read_are_refused():
+    from atmos_jax import camera_from_dict
+
+    cam = {"model": "fisheye-equidistant", "width": 64, "height": 64, "cx": 32, "cy": 32, "radius_px": 32}
+    camera_from_dict({**cam, "_note": "comment"})
+    with pytest.raises(ValueError, match=r"camera\.nort_deg: unknown field .*did you mean 'north_deg'"):
+        camera_from_dict({**cam, "nort_deg": 90})
+    with pytest.raises(ValueError, match=r"camera\.hfov_deg: unknown field for model 'fisheye-equidistant'"):
+        camera_from_dict({**cam, "hfov_deg": 90})
+
+
+def test_bandwidth_is_a_checked_scene_field(tmp_path):
+    base = {"sun": {"zenith_deg": 40, "azimuth_deg": 180}}
+    assert load_scene(_write(tmp_path, {**base, "bandwidth_nm": 5})).bandwidth_nm == 5.0
+    with pytest.raises(InputError, match="bandwidth_nm -1 is outside"):
+        load_scene(_write(tmp_path, {**base, "bandwidth_nm": -1}))
