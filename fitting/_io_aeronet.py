@@ -38,7 +38,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from ._errors import InputError
-from ._solar_position import parse_time_utc, solar_position
+from ._solar_position import parse_time_utc, solar_positions
 
 __all__ = ["AeronetSite", "AeronetScan", "AeronetSequence", "AeronetInversion", "read_aeronet_sky",
            "group_sequences", "find_sequence", "read_aeronet_inversion", "load_aeronet_sequences",
@@ -270,15 +270,19 @@ def read_aeronet_sky(path, damaged: list | None = None) -> list[AeronetScan]:
         rad = np.where(below, np.nan, rad)
         rel = (rel + 180.0) % 360.0 - 180.0
         rel = np.where(rel == -180.0, 180.0, rel)
-        _, saz = solar_position(t, site.latitude_deg, site.longitude_deg)
         nominal = int(min(NOMINAL_NM, key=lambda n: abs(n - wl)))
         scans.append(AeronetScan(kind=kind, time=t, wavelength_nm=float(wl), nominal_nm=nominal,
-                                 sun_zenith_deg=sza, sun_azimuth_deg=saz, scan_angle_deg=angles.copy(),
+                                 sun_zenith_deg=sza, sun_azimuth_deg=float("nan"), scan_angle_deg=angles.copy(),
                                  view_zenith_deg=vz, view_relative_azimuth_deg=rel,
-                                 view_azimuth_deg=(saz + rel) % 360.0, radiance=rad, site=site, path=p,
+                                 view_azimuth_deg=rel.copy(), radiance=rad, site=site, path=p,
                                  line=lineno, n_below_horizon=n_below))
     if not scans:
         raise InputError(f"AERONET file {p.name} has no data rows", "give a file with scans")
+    # the sun's azimuth of every scan in one SPA call (the file gives the zenith)
+    _, azimuths = solar_positions([s.time for s in scans], site.latitude_deg, site.longitude_deg)
+    for scan, saz in zip(scans, azimuths):
+        scan.sun_azimuth_deg = float(saz)
+        scan.view_azimuth_deg = (float(saz) + scan.view_relative_azimuth_deg) % 360.0
     return scans
 
 

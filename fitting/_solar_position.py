@@ -39,7 +39,7 @@ from datetime import datetime, timezone
 
 from ._errors import InputError
 
-__all__ = ["solar_position", "day_of_year", "parse_time_utc"]
+__all__ = ["solar_position", "solar_positions", "day_of_year", "parse_time_utc"]
 
 _TEMPERATURE_C = 12.0        # SPA / pvlib default air temperature for the refraction term
 _SUNRISE_REFRACTION = 0.5667  # deg, SPA / pvlib default refraction at the horizon
@@ -138,14 +138,31 @@ def solar_position(time_utc, latitude_deg: float, longitude_deg: float,
         raise InputError(f"altitude {altitude_m} m is not finite", "give the altitude in metres above sea level")
     if lon > 180.0:
         lon -= 360.0
-    spa, atmosphere = _spa()
+    zen, az = solar_positions([dt], lat, lon, alt, refraction)
+    return float(zen[0]), float(az[0])
+
+
+def solar_positions(times_utc, latitude_deg: float, longitude_deg: float, altitude_m: float = 0.0,
+                    refraction: bool = False):
+    """:func:`solar_position` for many instants at one place in one SPA call (arrays of degrees).
+
+    ``times_utc``: a sequence of aware datetimes (or naive = UTC); the place is taken as valid
+    (:func:`solar_position` checks it). Returns (zenith_deg, azimuth_deg) numpy arrays.
+
+    >>> z, a = solar_positions(["2016-10-19T11:32:02.61Z", "2016-10-19T12:32:02.61Z"], 32.776802, 34.994366)
+    >>> [round(float(v), 1) for v in z]
+    [52.6, 61.9]
+    """
     import numpy as np
 
-    unixtime = np.array([dt.timestamp()], dtype=float)
-    delta_t = float(np.asarray(spa.calculate_deltat(dt.year, dt.month)))
-    pressure_mbar = float(atmosphere.alt2pres(alt)) / 100.0
+    dts = [parse_time_utc(t) for t in times_utc]
+    spa, atmosphere = _spa()
+    unixtime = np.array([dt.timestamp() for dt in dts], dtype=float)
+    delta_t = np.asarray(spa.calculate_deltat(np.array([dt.year for dt in dts]), np.array([dt.month for dt in dts])),
+                         float)
+    pressure_mbar = float(atmosphere.alt2pres(float(altitude_m))) / 100.0
     app_zenith, zenith, _, _, azimuth, _ = spa.solar_position_numpy(
-        unixtime, lat, lon, alt, pressure_mbar, _TEMPERATURE_C, delta_t, _SUNRISE_REFRACTION, 1)
-    zen = float(np.asarray(app_zenith if refraction else zenith).ravel()[0])
-    az = float(np.asarray(azimuth).ravel()[0]) % 360.0
-    return zen, az
+        unixtime, float(latitude_deg), float(longitude_deg), float(altitude_m), pressure_mbar, _TEMPERATURE_C,
+        delta_t, _SUNRISE_REFRACTION, 1)
+    zen = np.asarray(app_zenith if refraction else zenith, float).ravel()
+    return zen, np.asarray(azimuth, float).ravel() % 360.0
