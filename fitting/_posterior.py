@@ -12,11 +12,27 @@ least-squares optimum when the noise is not calibrated (else 1), so that the
 posterior width matches the least-squares errors' convention.
 
 Walkers start in a small Gaussian ball (1e-3 of the Gauss-Newton std) around
-the optimum. An ``emcee.backends.HDFBackend`` stores the chain: calling again
-with the same file continues it (``resume=True``), so an interrupted run loses
-nothing. The summary reports median and 16/84 % quantiles, the mean
+the optimum. The summary reports median and 16/84 % quantiles, the mean
 acceptance fraction and the integrated autocorrelation time
 (``get_autocorr_time(tol=0)``), warning when the chain is shorter than 50 tau.
+
+The chain file (``chain_path``, e.g. ``chain.h5``) has emcee's HDF5 layout
+(``emcee.backends.HDFBackend(path, name="mcmc", read_only=True)`` reads it) but
+is written as *snapshots*: the sampler keeps the chain in memory
+(:class:`SnapshotBackend`) and, every ``snapshot_seconds`` (default
+:data:`SNAPSHOT_SECONDS`; longer when a write takes long), at the end and on any
+exception, writes the whole chain to a temporary file in the same folder and
+``os.replace``-s it onto ``chain_path``. The file is therefore always complete and
+never held open by the sampler: a reader (``h5py.File(path, "r")``, a plotting
+script) may open it at any time during the run and sees the last snapshot,
+without an HDF5 file-lock clash or a torn file (no ``HDF5_USE_FILE_LOCKING``
+setting is needed). Calling again with the same file continues the chain
+(``resume=True``: same walkers and parameter count, else :class:`InputError`),
+with the random state saved at the last step, so interrupted-then-resumed gives
+the very chain an uninterrupted run gives. A ``KeyboardInterrupt`` during
+sampling flushes every completed step to the file and is re-raised as
+:class:`SamplingInterrupted` (a ``KeyboardInterrupt``) saying how many steps are
+saved: no completed step is lost.
 
 Beside the HDF5 chain, every run also writes an ArviZ NetCDF file
 (``posterior.nc`` next to ``chain.h5``; see :func:`write_netcdf`): ArviZ's
@@ -37,19 +53,26 @@ from __future__ import annotations
 
 import os
 import pathlib
+import time
 import warnings
 
+import emcee
 import equinox as eqx
+import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import InputError
 from ._least_squares import FitArgs, residuals
 
 __all__ = ["log_probability", "batched_log_probability", "run_emcee", "summarize_chain", "write_netcdf",
-           "default_netcdf_path", "MIN_TAU_MULTIPLE"]
+           "default_netcdf_path", "MIN_TAU_MULTIPLE", "SNAPSHOT_SECONDS", "SnapshotBackend", "SamplingInterrupted",
+           "ensemble_size", "chain_shape", "write_chain_file", "read_chain_file"]
 
 MIN_TAU_MULTIPLE = 50
+#: seconds between two snapshots of the chain file (at least 10x the last write's duration)
+SNAPSHOT_SECONDS = 10.0
 
 
 def log_probability(theta, args: FitArgs, chi2_scale):
@@ -72,38 +95,163 @@ def batched_log_probability(args: FitArgs, chi2_scale: float = 1.0):
     return f
 
 
-def _open_backend(chain_path, n_walkers: int, ndim: int, resume: bool):
-    import emcee
+def ensemble_size(n_walkers: int, ndim: int) -> int:
+    """The walkers :func:`run_emcee` really uses: at least ``2 ndim + 2``, and even.
 
+    >>> ensemble_size(4, 3), ensemble_size(33, 2)
+    (8, 34)
+    """
+    n = max(int(n_walkers), 2 * int(ndim) + 2)
+    return n + n % 2
+
+
+class SamplingInterrupted(KeyboardInterrupt):
+    """A ``KeyboardInterrupt`` during :func:`run_emcee`, raised after the completed steps were saved.
+
+    Attributes: ``chain_path`` (the file), ``n_saved`` (steps the file holds), ``n_done`` and
+    ``n_requested`` (steps of this call done / asked for).
+    """
+
+    def __init__(self, chain_path, n_saved: int, n_done: int, n_requested: int):
+        self.chain_path, self.n_saved, self.n_done, self.n_requested = chain_path, n_saved, n_done, n_requested
+        super().__init__(f"MCMC interrupted after {n_done} of {n_requested} steps; {chain_path} holds "
+                         f"{n_saved} steps (every completed step)")
+
+
+def write_chain_file(backend, path, name: str = "mcmc") -> pathlib.Path:
+    """Write an emcee in-memory ``Backend``'s chain to ``path`` atomically, in ``HDFBackend``'s layout.
+
+    The file is written under a temporary name in the same folder, synced, then
+    ``os.replace``-d onto ``path``: a reader never sees a partial file, and one that holds
+    the old file open keeps reading the old snapshot. Datasets stay resizable, so
+    ``emcee.backends.HDFBackend(path, name)`` may also continue the chain in place.
+    """
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    it = int(backend.iteration)
+    nwalkers, ndim = int(backend.nwalkers), int(backend.ndim)
+    try:
+        with h5py.File(tmp, "w") as f:
+            g = f.create_group(name)
+            g.attrs.update({"version": emcee.__version__, "nwalkers": nwalkers, "ndim": ndim,
+                            "has_blobs": backend.blobs is not None, "iteration": it})
+            g.create_dataset("accepted", data=np.asarray(backend.accepted))
+            g.create_dataset("chain", data=backend.chain[:it], maxshape=(None, nwalkers, ndim))
+            g.create_dataset("log_prob", data=backend.log_prob[:it], maxshape=(None, nwalkers))
+            if backend.blobs is not None:
+                g.create_dataset("blobs", data=backend.blobs[:it], maxshape=(None, nwalkers))
+            for i, v in enumerate(backend.random_state or ()):
+                g.attrs[f"random_state_{i}"] = v
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_chain_file(path, name: str = "mcmc"):
+    """An emcee in-memory ``Backend`` holding the chain of an HDF5 chain file (``HDFBackend`` layout).
+
+    Raises :class:`InputError` (one line) when the file is missing or not an emcee chain.
+    """
+    backend = emcee.backends.Backend()
+    try:
+        with h5py.File(path, "r") as f:
+            g = f[name]
+            it = int(g.attrs["iteration"])
+            backend.reset(int(g.attrs["nwalkers"]), int(g.attrs["ndim"]))
+            backend.chain = np.asarray(g["chain"][:it], dtype=backend.dtype)
+            backend.log_prob = np.asarray(g["log_prob"][:it], dtype=backend.dtype)
+            backend.accepted = np.asarray(g["accepted"][...], dtype=backend.dtype)
+            if g.attrs.get("has_blobs", False) and "blobs" in g:
+                backend.blobs = np.asarray(g["blobs"][:it])
+            state = [v for k, v in sorted(g.attrs.items()) if k.startswith("random_state_")]
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError(f"chain file {path} is not a readable emcee chain ({type(e).__name__}: {e})",
+                         "delete it (or start a new chain), or give another chain file") from None
+    backend.iteration = it
+    backend.random_state = tuple(state) if state else None
+    return backend
+
+
+def chain_shape(path, name: str = "mcmc") -> tuple[int, int, int]:
+    """``(walkers, parameters, steps)`` of a chain file, read without loading the chain (InputError if unreadable)."""
+    try:
+        with h5py.File(path, "r") as f:
+            a = f[name].attrs
+            return int(a["nwalkers"]), int(a["ndim"]), int(a["iteration"])
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError(f"chain file {path} is not a readable emcee chain ({type(e).__name__}: {e})",
+                         "delete it (or start a new chain), or give another chain file") from None
+
+
+class SnapshotBackend(emcee.backends.Backend):
+    """emcee's in-memory backend that also writes its chain to ``path`` (:func:`write_chain_file`)
+    every ``every_s`` seconds (at least 10x the last write's duration) and on :meth:`flush`."""
+
+    def __init__(self, path, every_s: float = SNAPSHOT_SECONDS, name: str = "mcmc"):
+        super().__init__()
+        self.path, self.every_s, self.name = pathlib.Path(path), float(every_s), name
+        self.due = time.monotonic() + self.every_s
+        self.failed = None
+
+    def save_step(self, state, accepted):
+        super().save_step(state, accepted)
+        if time.monotonic() >= self.due:
+            try:
+                self.flush()
+            except OSError as e:        # e.g. a reader holding the file on Windows: the next snapshot retries
+                self.failed = e
+                self.due = time.monotonic() + self.every_s
+
+    def flush(self) -> pathlib.Path:
+        """Write the chain now (atomically); return the path."""
+        t = time.monotonic()
+        write_chain_file(self, self.path, self.name)
+        now = time.monotonic()
+        self.due = now + max(self.every_s, 10.0 * (now - t))
+        return self.path
+
+
+def _open_backend(chain_path, n_walkers: int, ndim: int, resume: bool, every_s: float):
     if chain_path is None:
-        return None, False
+        return emcee.backends.Backend(), False
     path = pathlib.Path(chain_path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    existed = path.exists()
-    backend = emcee.backends.HDFBackend(str(path), name="mcmc")
-    if existed and resume and backend.iteration > 0:
-        shape = backend.shape
-        if tuple(shape) != (n_walkers, ndim):
-            raise ValueError(f"chain file {path} holds {shape[0]} walkers x {shape[1]} parameters, "
-                             f"not {n_walkers} x {ndim}")
-        return backend, True
+    backend = SnapshotBackend(path, every_s)
+    if resume and path.exists():
+        old = read_chain_file(path)
+        if old.iteration > 0:
+            if (old.nwalkers, old.ndim) != (n_walkers, ndim):
+                raise InputError(f"chain file {path} holds {old.nwalkers} walkers x {old.ndim} parameters, "
+                                 f"not {n_walkers} x {ndim}",
+                                 f"resume with n_walkers={old.nwalkers} and the same free parameters, or "
+                                 "resume=False to start a new chain")
+            backend.reset(n_walkers, ndim)
+            for key in ("chain", "log_prob", "accepted", "blobs", "iteration", "random_state"):
+                setattr(backend, key, getattr(old, key))
+            return backend, True
     backend.reset(n_walkers, ndim)
+    backend.flush()                       # a fresh (empty) chain replaces any old file at once
     return backend, False
 
 
 def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, ball_scale=1e-3,
               chain_path=None, resume: bool = True, seed: int = 0, progress: bool = True, discard: int | None = None,
-              transform=None, names=None, netcdf_path=None):
+              transform=None, names=None, netcdf_path=None, snapshot_seconds: float | None = None):
     """Run (or continue) an emcee ensemble and summarise it.
 
     Args:
         log_prob_fn: ``(W, n) -> (W,)`` float64 numpy (vectorised).
         theta0: (n,) centre of the initial ball (ignored when resuming a chain).
-        n_walkers: walkers (at least 2 n; raised if smaller).
-        n_steps: steps to run in this call (a resumed chain grows by this many).
+        n_walkers: walkers (at least 2 n + 2 and even: raised if smaller, :func:`ensemble_size`).
+        n_steps: steps to run in this call, >= 1 (a resumed chain grows by this many).
         ball_scale: scalar or (n,) standard deviation of the initial ball.
-        chain_path: HDF5 file for the chain (None: in memory).
-        resume: continue the chain in ``chain_path`` when it holds one.
+        chain_path: HDF5 file for the chain (None: in memory), written as atomic snapshots.
+        resume: continue the chain in ``chain_path`` when it holds one (same walkers and
+            parameter count, else :class:`InputError`); False: start a new chain (replacing the file).
         seed: RNG seed (initial ball and the sampler's moves).
         progress: emcee's tqdm progress bar.
         discard: burn-in steps dropped from the summary (default: a quarter of the chain).
@@ -112,26 +260,45 @@ def run_emcee(log_prob_fn, theta0, *, n_walkers: int = 32, n_steps: int = 1000, 
         netcdf_path: where to write the ArviZ NetCDF posterior. None (default): beside
             ``chain_path`` (:func:`default_netcdf_path`, ``posterior.nc`` for ``chain.h5``), nothing
             when the chain is in memory; False: never; a path: there.
+        snapshot_seconds: seconds between snapshots of the chain file (default :data:`SNAPSHOT_SECONDS`;
+            0: after every step).
 
     Returns:
         (summary dict, emcee.EnsembleSampler). The summary's ``netcdf_file`` is the NetCDF
         file's name (None when none was written).
-    """
-    import emcee
 
+    Raises:
+        SamplingInterrupted: on ``KeyboardInterrupt`` during sampling, after saving every completed step.
+    """
     theta0 = np.asarray(theta0, float)
     ndim = theta0.size
-    n_walkers = max(int(n_walkers), 2 * ndim + 2)
-    n_walkers += n_walkers % 2
-    backend, resumed = _open_backend(chain_path, n_walkers, ndim, resume)
+    if int(n_steps) < 1 or int(n_walkers) < 1:
+        raise ValueError(f"n_steps ({n_steps}) and n_walkers ({n_walkers}) must be >= 1")
+    n_walkers = ensemble_size(n_walkers, ndim)
+    every = SNAPSHOT_SECONDS if snapshot_seconds is None else snapshot_seconds
+    backend, resumed = _open_backend(chain_path, n_walkers, ndim, resume, every)
     rng = np.random.default_rng(seed)
     sampler = emcee.EnsembleSampler(n_walkers, ndim, log_prob_fn, vectorize=True, backend=backend)
-    sampler.random_state = np.random.RandomState(seed).get_state()  # reproducible moves
+    sampler.random_state = np.random.RandomState(seed).get_state()  # reproducible moves (a resumed chain: its own)
     if resumed:
         start = None
     else:
         start = theta0[None, :] + np.asarray(ball_scale, float) * rng.standard_normal((n_walkers, ndim))
-    sampler.run_mcmc(start, int(n_steps), progress=progress)
+    before, wrapped = backend.iteration, sampler.log_prob_fn
+    sampler.log_prob_fn = log_prob_fn      # not emcee's wrapper, which prints a traceback for any exception (Ctrl-C)
+    try:
+        sampler.run_mcmc(start, int(n_steps), progress=progress)
+        if chain_path is not None:
+            backend.flush()
+    except BaseException as e:
+        if chain_path is None:
+            raise
+        backend.flush()                   # every completed step, whatever stopped the run
+        if isinstance(e, KeyboardInterrupt):
+            raise SamplingInterrupted(chain_path, backend.iteration, backend.iteration - before, int(n_steps)) from None
+        raise
+    finally:
+        sampler.log_prob_fn = wrapped      # ArviZ's converter reads its args
     summary = summarize_chain(sampler, discard=discard, transform=transform, names=names)
     summary["resumed"] = resumed
     summary["chain_file"] = os.path.basename(str(chain_path)) if chain_path is not None else None

@@ -6,6 +6,13 @@ physical values, and returns a NEW :class:`~fitting._result.FitResult` with
 the declared ``posterior`` field set (``dataclasses.replace``): the input result
 is not modified.
 
+The chain file behaves as :func:`fitting._posterior.run_emcee` writes it: atomic
+snapshots (readable with ``h5py`` or ``emcee.backends.HDFBackend(path,
+read_only=True)`` while the sampler runs), continued by a later call with the
+same file (``resume=True``, the default: ``n_steps`` more steps, the posterior
+from the whole chain), every completed step saved when Ctrl-C stops it
+(``SamplingInterrupted``, a ``KeyboardInterrupt`` saying how many).
+
 Example:
     >>> res = sample_posterior(res, n_steps=500, chain_path="chain.h5")   # doctest: +SKIP
     >>> res.posterior.summary["parameters"]["v"]["median"]                # doctest: +SKIP
@@ -28,12 +35,17 @@ __all__ = ["sample_posterior"]
 
 
 def sample_posterior(result: FitResult, *, n_walkers: int = 32, n_steps: int = 1000, chain_path=None,
-                     resume: bool = True, seed: int = 0, progress: bool = True) -> FitResult:
+                     resume: bool = True, seed: int = 0, progress: bool = True,
+                     snapshot_seconds: float | None = None) -> FitResult:
     """emcee posterior around a least-squares result; returns a new result with ``posterior`` set.
 
     ``result.posterior.summary`` (also ``result.json``'s ``posterior``): per parameter
     median/q16/q84 (physical units), acceptance, autocorrelation times, chain file;
-    ``samples`` / ``chain`` hold the draws in physical units.
+    ``samples`` / ``chain`` hold the draws in physical units (the whole chain, a resumed one
+    included). ``n_walkers`` / ``n_steps`` >= 1 (walkers raised to 2 n + 2); ``resume``: continue
+    the chain in ``chain_path`` (same walkers and free parameters, else ``InputError``) or, False,
+    replace it; ``snapshot_seconds``: between two snapshots of the chain file (default 10).
+    Raises ``SamplingInterrupted`` (a ``KeyboardInterrupt``) after saving every completed step.
     """
     require_float64()
     args = result.fit_args
@@ -52,7 +64,8 @@ def sample_posterior(result: FitResult, *, n_walkers: int = 32, n_steps: int = 1
 
     summary, sampler = run_emcee(batched_log_probability(args, scale2), result.theta, n_walkers=n_walkers,
                                  n_steps=n_steps, ball_scale=ball, chain_path=chain_path, resume=resume, seed=seed,
-                                 progress=progress, transform=transform, names=fp.names)
+                                 progress=progress, transform=transform, names=fp.names,
+                                 snapshot_seconds=snapshot_seconds)
     summary["likelihood"] = ("profile likelihood (exposure profiled out), residuals scaled by the reduced "
                              f"chi-square {scale2:.4g}" if scale2 != 1.0 else "Gaussian likelihood, given sigmas")
     summary["prior"] = "uniform in each box coordinate (log-uniform in c): " + ", ".join(

@@ -3,7 +3,11 @@
 Bad input ends every subcommand the same way: ONE line on stderr,
 ``atmos-fit: error: <problem>; fix: <remedy>``, exit status 2, no traceback and
 nothing written. Outputs go to ``--out DIR``; an existing non-empty folder is
-only reused with ``--force``. Heavy modules (jax, numpy, OpenImageIO) are
+only reused with ``--force`` (or ``--resume`` / ``--restart-chain``). An MCMC
+chain there (``chain.h5``) is never deleted by ``--force``: ``--resume`` continues
+it (``--steps`` more), ``--restart-chain`` replaces it, and with neither the run
+is refused up front; Ctrl-C while sampling saves every completed step and prints
+the command that resumes (exit 130). Heavy modules (jax, numpy, OpenImageIO) are
 imported inside functions so ``--help`` is instant.
 
 Example:
@@ -90,9 +94,22 @@ def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: 
     g.add_argument("--robust", default=robust, choices=("none", "huber", "cauchy"), help=robust_help)
     g.add_argument("--sun-cone", type=float, default=sun_cone, metavar="DEG", help=sun_cone_help)
     m = p.add_argument_group("posterior")
-    m.add_argument("--mcmc", action="store_true", help="sample the posterior with emcee after the fit")
-    m.add_argument("--walkers", type=int, default=32, metavar="N", help="emcee walkers (default 32)")
-    m.add_argument("--steps", type=int, default=1000, metavar="N", help="emcee steps (default 1000)")
+    m.add_argument("--mcmc", action="store_true",
+                   help="sample the posterior with emcee after the fit: OUT/chain.h5 (rewritten as a whole every "
+                        "~10 s, so it can be read while it runs), posterior.nc, corner.png, traces.png; Ctrl-C "
+                        "saves every completed step and prints the command that resumes")
+    m.add_argument("--walkers", type=int, default=None, metavar="N",
+                   help="emcee walkers, >= 1 (default 32; with --resume the chain's own); raised to 2 x free "
+                        "parameters + 2 (and to an even number) when smaller")
+    m.add_argument("--steps", type=int, default=1000, metavar="N",
+                   help="emcee steps, >= 1 (default 1000); with --resume, the steps added to the chain")
+    chain = m.add_mutually_exclusive_group()
+    chain.add_argument("--resume", action="store_true",
+                       help="continue the chain in OUT/chain.h5 (same walkers and free parameters) by --steps "
+                            "steps; reuses OUT without --force")
+    chain.add_argument("--restart-chain", action="store_true",
+                       help="discard the chain in OUT/chain.h5 and start a new one; reuses OUT without --force "
+                            "(--force alone never deletes a chain)")
     o = p.add_argument_group("output")
     o.add_argument("--out", required=True, metavar="DIR", help="output folder")
     o.add_argument("--force", action="store_true", help="write into an existing non-empty output folder")
@@ -142,15 +159,18 @@ def progress(message: str) -> None:
 
 
 def run_guarded(body, argv) -> int:
-    """Run ``body(argv)``; bad input -> one line + exit 2, other errors -> one line + exit 1."""
+    """Run ``body(argv)``; bad input -> one line + exit 2, other errors -> one line + exit 1, Ctrl-C -> one
+    line (with what was saved and how to resume, when the interrupt says so) + exit 130."""
     import fitting
 
+    _chain_plan.clear()
     try:
         return int(body(argv) or 0)
     except (UsageError, fitting.InputError) as e:
         return fail(str(e))
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        said = " ".join(str(e).split())
+        print(f"{PROG}: interrupted" + (f"; {said}" if said else ""), file=sys.stderr)
         return 130
     except Exception as e:  # noqa: BLE001 - an internal error: one line unless debugging
         if os.environ.get("ATMOS_FIT_DEBUG"):
@@ -158,31 +178,47 @@ def run_guarded(body, argv) -> int:
         print(f"{PROG}: internal error: {type(e).__name__}: {' '.join(str(e).split())} "
               "(set ATMOS_FIT_DEBUG=1 for a traceback)", file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        _chain_plan.clear()
 
 
-def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None):
+def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=None):
     """Write result.json, the observed-vs-fitted figure, a photo's images and the MCMC chain plots.
 
     Everything is written from the result alone (``result.image`` for a photo's fitted
-    render and residual maps, ``result.posterior`` for the chain plots).
+    render and residual maps, ``result.posterior`` for the chain plots). The chain goes to
+    ``out/chain.h5`` as atomic snapshots (readable while it runs); posterior.nc and the plots
+    come from the whole chain, a resumed one included. Ctrl-C while sampling raises a
+    ``KeyboardInterrupt`` whose one-line message says how many steps are saved and gives the
+    command that resumes (:func:`run_guarded` prints it, exit 130).
 
     Args:
         result: a FitResult.
         mcmc: (walkers, steps) to sample the posterior first, or None.
+        chain: an existing ``out/chain.h5``: ``"resume"`` (continue it by ``steps``), ``"restart"``
+            (replace it), or None (default: what :func:`start_fit` recorded from ``--resume`` /
+            ``--restart-chain``; with neither, an existing chain is refused: ``force`` never deletes one).
     Returns (the result written, which carries the posterior when sampled; the written paths).
     """
     import fitting
 
+    mode = chain if chain is not None else _chain_plan.get("mode")
+    force = force or mode is not None            # --resume / --restart-chain reuse the folder
     out.mkdir(parents=True, exist_ok=True)
     written = []
     if mcmc is not None:
         walkers, steps = mcmc
+        walkers = 32 if walkers is None else walkers
         chain_path = out / "chain.h5"
-        if chain_path.exists() and force:
-            chain_path.unlink()
-        progress(f"MCMC: {walkers} walkers x {steps} steps ...")
-        result = fitting.sample_posterior(result, n_walkers=walkers, n_steps=steps, chain_path=chain_path,
-                                          progress=True)
+        flags = "mode" in _chain_plan or chain is not None       # the command has --resume / --restart-chain
+        held = check_chain(chain_path, mode, walkers, len(result.theta), flags) if chain_path.exists() else 0
+        progress(f"MCMC: {walkers} walkers x {steps} steps" + (f", continuing the {held} steps of {chain_path}"
+                                                               if mode == "resume" and held else "") + " ...")
+        try:
+            result = fitting.sample_posterior(result, n_walkers=walkers, n_steps=steps, chain_path=chain_path,
+                                              resume=mode == "resume", progress=True)
+        except KeyboardInterrupt as e:
+            raise KeyboardInterrupt(interrupted_message(e, result.provenance.get("command_line"))) from None
         written.append(chain_path)
         post = result.posterior
         written.append(fitting.plot_corner(post.samples, post.names, out / "corner.png"))
@@ -198,17 +234,114 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None):
 
 
 def start_fit(a):
-    """The shared prologue of the fitting subcommands: validate ``--free``, ``--ssa`` and the output folder,
-    then float64.
+    """The shared prologue of the fitting subcommands: validate ``--free``, ``--ssa``, the MCMC settings, the
+    output folder and the chain in it, then float64.
 
     Returns the output folder (``pathlib.Path``); raises the one-line errors of
-    ``parse_free`` / :func:`check_ssa` / :func:`check_out_dir` before anything is written.
+    ``parse_free`` / :func:`check_ssa` / :func:`check_mcmc_options` / :func:`check_out_dir` /
+    :func:`check_chains` before anything is written or compiled. Records ``--resume`` /
+    ``--restart-chain`` for :func:`write_outputs` (both reuse the output folder without
+    ``--force``) and sets ``a.walkers`` when it was not given (the chain's own with ``--resume``, else 32).
     """
     if a.free is not None:
         import fitting
 
         fitting.parse_free(a.free)
     check_ssa(a)
-    out = check_out_dir(a.out, a.force)
+    check_mcmc_options(a)
+    mode = "resume" if getattr(a, "resume", False) else "restart" if getattr(a, "restart_chain", False) else None
+    check_chains(a, pathlib.Path(a.out), mode)   # first: an existing chain's message names --resume / --restart-chain
+    out = check_out_dir(a.out, a.force or mode is not None)
+    _chain_plan["mode"] = mode
     enable_float64()
     return out
+
+
+# --resume / --restart-chain of the running command, from start_fit to write_outputs (cleared by run_guarded)
+_chain_plan: dict = {}
+
+
+def check_mcmc_options(a) -> None:
+    """UsageError for ``--walkers`` / ``--steps`` below 1, or ``--resume`` / ``--restart-chain`` without ``--mcmc``."""
+    if a.walkers is not None and a.walkers < 1:
+        raise UsageError(f"--walkers {a.walkers} is below 1; fix: give --walkers N with N >= 1 (raised to 2 x free "
+                         "parameters + 2 anyway), or leave it out (default 32)")
+    if a.steps < 1:
+        raise UsageError(f"--steps {a.steps} is below 1; fix: give --steps N with N >= 1 (default 1000)")
+    for flag, name in (("--resume", "resume"), ("--restart-chain", "restart_chain")):
+        if getattr(a, name, False) and not a.mcmc:
+            raise UsageError(f"{flag} is about the MCMC chain but --mcmc is not given; fix: add --mcmc, or drop {flag}")
+
+
+def check_chains(a, out: pathlib.Path, mode) -> None:
+    """Check the chain(s) already in ``out`` (``chain.h5``, or ``*/chain.h5`` of an AERONET file's sequences) against
+    ``--mcmc`` / ``--resume`` / ``--restart-chain`` / ``--walkers``; set ``a.walkers`` when not given."""
+    chains = sorted(p for p in [out / "chain.h5", *out.glob("*/chain.h5")] if p.is_file()) if out.is_dir() else []
+    if a.mcmc and mode == "resume":
+        if not chains:
+            raise UsageError(f"--resume but {out / 'chain.h5'} does not exist; fix: drop --resume to start a new chain")
+        if a.walkers is None:
+            a.walkers = chain_facts(chains[0])[0]
+    for path in chains if a.mcmc else ():
+        check_chain(path, mode, 32 if a.walkers is None else a.walkers)
+    if a.walkers is None:
+        a.walkers = 32
+
+
+def chain_facts(path) -> tuple:
+    """``(walkers, parameters, steps)`` of a chain file; UsageError when it is not a readable emcee chain."""
+    import fitting
+
+    from .._posterior import chain_shape
+
+    try:
+        return chain_shape(path)
+    except fitting.InputError as e:
+        raise UsageError(f"{str(e).split('; fix:')[0]}; fix: --restart-chain to discard it, or give another --out")
+
+
+def check_chain(path, mode, walkers: int, n_params: int | None = None, flags: bool = True) -> int:
+    """An existing chain file against the run: refused without ``--resume`` / ``--restart-chain`` (``flags``:
+    the command has them, else the fix says to delete it); with ``--resume`` its walkers (and, when known,
+    ``n_params``) must match. Returns the steps it holds."""
+    from .._posterior import ensemble_size
+
+    if mode == "restart":
+        return 0
+    w, n, steps = chain_facts(path)
+    if mode is None:
+        fix = ("add --resume to continue it, or --restart-chain to discard it and start again" if flags else
+               "delete it to start again, or give another --out")
+        raise UsageError(f"{path} already holds an MCMC chain ({steps} steps, {w} walkers x {n} parameters); "
+                         f"fix: {fix}")
+    if mode == "resume" and steps > 0:
+        n_run = n if n_params is None else n_params
+        want = ensemble_size(walkers, n_run)
+        if (w, n) != (want, n_run):
+            raise UsageError(f"{path} holds {w} walkers x {n} parameters, not {want} x {n_run} (--walkers {walkers}"
+                             f"{'' if n_params is None else ' and this fit'}); fix: resume with --walkers {w} and the "
+                             "--free / --ssa of the chain's run, or --restart-chain to discard it")
+    return steps
+
+
+def interrupted_message(e: KeyboardInterrupt, command) -> str:
+    """The one line for a Ctrl-C while sampling: the steps saved and the command that resumes (``command``: the
+    provenance command line; ``--steps`` becomes the steps left, ``--resume`` is added)."""
+    import shlex
+
+    if getattr(e, "n_saved", None) is None:
+        return " ".join(str(e).split())
+    words, skip = [], False
+    for w in list(command or [PROG, "..."])[1:]:
+        w = str(w)
+        if skip or w in ("--force", "--resume", "--restart-chain") or w.startswith("--steps="):
+            skip = False
+            continue
+        if w == "--steps":
+            skip = True
+            continue
+        words.append(w)
+    left = max(e.n_requested - e.n_done, 1)
+    resume = shlex.join([PROG, *words, "--steps", str(left), "--resume"])
+    return (f"{e.n_saved} MCMC steps saved in {e.chain_path} ({e.n_done} of {e.n_requested} of this run, no "
+            f"completed step lost); to finish: {resume}")

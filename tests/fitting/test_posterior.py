@@ -1,12 +1,19 @@
-"""emcee sampling: a known Gaussian posterior, HDF5 resume, the ArviZ NetCDF export, seeding, and a fit's posterior
-summary."""
+"""emcee sampling: a known Gaussian posterior, HDF5 resume, the ArviZ NetCDF export, seeding, a fit's posterior
+summary, and chains that survive interruption (snapshots readable mid-run, every completed step saved)."""
 
+import json
+import subprocess
+import sys
+import textwrap
+
+import emcee
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fitting._posterior import run_emcee
+from fitting import InputError
+from fitting._posterior import SamplingInterrupted, chain_shape, ensemble_size, run_emcee
 
 MEAN = np.array([1.0, -2.0])
 COV = np.array([[0.25, 0.12], [0.12, 0.16]])
@@ -134,3 +141,105 @@ def test_seed_makes_moves_reproducible():
     c = run_emcee(gaussian_log_prob, MEAN, n_walkers=6, n_steps=30, ball_scale=0.1, seed=6, progress=False)[1]
     np.testing.assert_array_equal(a.get_chain(), b.get_chain())
     assert not np.array_equal(a.get_chain(), c.get_chain())
+
+
+def _interrupting(after_steps: int):
+    """The Gaussian log-prob, raising KeyboardInterrupt in the middle of step ``after_steps + 1``
+    (emcee's stretch move evaluates two halves of the ensemble per step, after one initial call)."""
+    calls = [0]
+
+    def f(thetas):
+        calls[0] += 1
+        if calls[0] == 1 + 2 * after_steps + 1:
+            raise KeyboardInterrupt
+        return gaussian_log_prob(thetas)
+
+    return f
+
+
+def test_interrupt_saves_every_step_and_resume_gives_the_uninterrupted_chain(tmp_path):
+    path = tmp_path / "chain.h5"
+    kw = dict(n_walkers=8, ball_scale=0.1, seed=11, progress=False, netcdf_path=False)
+    with pytest.raises(SamplingInterrupted) as info:     # the default snapshot period (10 s) is never reached
+        run_emcee(_interrupting(17), MEAN, n_steps=40, chain_path=path, **kw)
+    e = info.value
+    assert isinstance(e, KeyboardInterrupt) and (e.n_saved, e.n_done, e.n_requested) == (17, 17, 40)
+    assert "17 of 40 steps" in str(e) and str(path) in str(e)
+    assert chain_shape(path) == (8, 2, 17)
+    assert emcee.backends.HDFBackend(str(path), name="mcmc", read_only=True).get_chain().shape == (17, 8, 2)
+    summary, resumed = run_emcee(gaussian_log_prob, MEAN, n_steps=23, chain_path=path, **kw)
+    assert summary["resumed"] and summary["n_steps"] == 40
+    whole = run_emcee(gaussian_log_prob, MEAN, n_steps=40, **kw)[1]
+    np.testing.assert_array_equal(resumed.get_chain(), whole.get_chain())     # same random state at the cut
+    np.testing.assert_array_equal(resumed.acceptance_fraction, whole.acceptance_fraction)
+    on_disk = emcee.backends.HDFBackend(str(path), name="mcmc", read_only=True)
+    np.testing.assert_array_equal(on_disk.get_chain(), whole.get_chain())
+    # emcee's own HDFBackend can still continue the file in place
+    sampler = emcee.EnsembleSampler(8, 2, gaussian_log_prob, vectorize=True,
+                                    backend=emcee.backends.HDFBackend(str(path), name="mcmc"))
+    sampler.run_mcmc(None, 3, progress=False)
+    assert chain_shape(path) == (8, 2, 43)
+
+
+def test_mismatched_or_unreadable_chain_is_a_one_line_input_error(tmp_path):
+    path = tmp_path / "chain.h5"
+    run_emcee(gaussian_log_prob, MEAN, n_walkers=8, n_steps=5, ball_scale=0.1, chain_path=path, progress=False,
+              netcdf_path=False)
+    with pytest.raises(InputError, match=r"holds 8 walkers x 2 parameters, not 12 x 2; fix: "):
+        run_emcee(gaussian_log_prob, MEAN, n_walkers=12, n_steps=5, chain_path=path, progress=False)
+    assert ensemble_size(3, 2) == 6 and ensemble_size(7, 2) == 8
+    s, _ = run_emcee(gaussian_log_prob, MEAN, n_walkers=12, n_steps=5, ball_scale=0.1, chain_path=path,
+                     progress=False, resume=False, netcdf_path=False)    # a new chain replaces the old one
+    assert not s["resumed"] and chain_shape(path) == (12, 2, 5)
+    path.write_bytes(b"not hdf5")
+    with pytest.raises(InputError, match="not a readable emcee chain"):
+        run_emcee(gaussian_log_prob, MEAN, n_walkers=8, n_steps=5, chain_path=path, progress=False)
+    with pytest.raises(ValueError, match="must be >= 1"):
+        run_emcee(gaussian_log_prob, MEAN, n_steps=0, progress=False)
+
+
+READER = textwrap.dedent("""
+    import json, sys, time
+    import emcee, h5py
+    path, final = sys.argv[1], int(sys.argv[2])
+    print("ready", flush=True)
+    seen, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < 60:
+        try:
+            with h5py.File(path, "r") as f:          # a plotting script's read, held open a while
+                g = f["mcmc"]
+                it = int(g.attrs["iteration"])
+                assert g["chain"].shape[0] == it and g["log_prob"].shape[0] == it
+                time.sleep(0.02)
+        except FileNotFoundError:
+            continue
+        if it:
+            assert emcee.backends.HDFBackend(path, name="mcmc", read_only=True).get_chain().shape[0] >= it
+        seen.append(it)
+        if it >= final:
+            break
+    print(json.dumps(seen))
+""")
+
+
+def test_chain_file_reads_while_the_sampler_writes_it(tmp_path):
+    import time
+
+    path = tmp_path / "chain.h5"
+    reader = subprocess.Popen([sys.executable, "-c", READER, str(path), "40"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert reader.stdout.readline().strip() == "ready"
+
+        def slow(thetas):
+            time.sleep(0.01)
+            return gaussian_log_prob(thetas)
+
+        summary, _ = run_emcee(slow, MEAN, n_walkers=8, n_steps=40, ball_scale=0.1, chain_path=path,
+                               progress=False, netcdf_path=False, snapshot_seconds=0)
+        out, _ = reader.communicate(timeout=60)
+    finally:
+        reader.kill()
+    assert reader.returncode == 0
+    seen = json.loads(out)
+    assert summary["n_steps"] == 40 and seen[-1] == 40
+    assert len({s for s in seen if 0 < s < 40}) >= 3, seen      # it did read mid-run, many times
