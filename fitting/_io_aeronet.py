@@ -133,6 +133,13 @@ class AeronetInversion:
     products: dict = field(default_factory=dict)
     sources: list = field(default_factory=list)
 
+    @property
+    def ssa440(self) -> float | None:
+        """The single-scattering albedo of the channel nearest 440 nm (``SSA441-T`` at one site,
+        ``SSA439-T`` at another; within 15 nm), or None."""
+        near = [nm for nm in self.ssa if abs(nm - 440) <= 15 and self.ssa[nm] == self.ssa[nm]]
+        return float(self.ssa[min(near, key=lambda nm: abs(nm - 440))]) if near else None
+
 
 @dataclass
 class AeronetSequence:

@@ -250,7 +250,9 @@ class FitResult:
             else:
                 lines.append(f"  {name:4s} = {self.fixed.get(name, DEFAULT_FIXED[name]):.5g} (fixed)")
         dv = self.diagnostics.derived
-        lines.append(f"  Angstrom exponent {dv['angstrom_exponent'][0]:.3f} +- {dv['angstrom_exponent'][1]:.2g}; "
+        a4 = dv["angstrom_exponent_440_870"]
+        lines.append(f"  Angstrom exponent 440/870 {a4[0]:.3f} +- {a4[1]:.2g} (Junge v - 2 = "
+                     f"{dv['angstrom_exponent'][0]:.3f}); "
                      f"AOD 440/550/870 = {dv['aod_440'][0]:.3f}/{dv['aod_550'][0]:.3f}/{dv['aod_870'][0]:.3f}"
                      f" (+- {dv['aod_550'][1]:.2g} at 550); turbidity {dv['turbidity'][0]:.2f}")
         for w in self.diagnostics.warnings:

@@ -58,7 +58,7 @@ def aeronet_ssa(ssa, sequence, free, fixed, notes: list):
     free = parse_free(free)
     if isinstance(ssa, str) and ssa.strip().lower() == "aeronet":
         inv = sequence.inversion
-        value = None if inv is None else (inv.ssa or {}).get(441)
+        value = None if inv is None else inv.ssa440
         if value is None:
             notes.append("ssa=aeronet but no AERONET inversion (ssa440) matched this sequence: ssa fixed at 1")
             return free, dict(canonical_values(fixed), aerosol_ssa=1.0), \

@@ -58,6 +58,36 @@ def ssa_value(text: str, allow_aeronet: bool = False):
     return value
 
 
+def number_type(kind=float, *, low=None, high=None, low_open: bool = False, what: str = "a number"):
+    """An argparse ``type=`` for a finite number in a range (one-line error naming the range).
+
+    ``low``/``high``: inclusive bounds (``low_open``: the lower bound excluded). Example:
+    ``type=number_type(int, low=1)`` for a count, ``number_type(float, low=0, low_open=True)``
+    for a positive width.
+    """
+    import math
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        below = low is not None and (value <= low if low_open else value < low)
+        if below or (high is not None and value > high):
+            lo = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
+            hi = "" if high is None else f"<= {high:g}"
+            raise argparse.ArgumentTypeError(f"{text!r} is outside the allowed range ({' and '.join(filter(None, (lo, hi)))})")
+        return value
+
+    return parse
+
+
+COUNT = number_type(int, low=1, what="a whole number")
+POSITIVE = number_type(float, low=0.0, low_open=True)
+
+
 def check_ssa(a) -> None:
     """UsageError when ``--ssa VALUE`` fixes ssa while ``--free`` names it."""
     if a.ssa is None or a.ssa == "free" or a.free is None:
@@ -90,9 +120,11 @@ def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: 
                    help="forward-model configuration (default auto)")
     g.add_argument("--solver", default="lm", choices=("lm", "dogleg", "gauss-newton", "bfgs"),
                    help="least-squares solver (default lm = Levenberg-Marquardt)")
-    g.add_argument("--multistart", type=int, default=0, metavar="N", help="extra random starts from the prior box")
+    g.add_argument("--multistart", type=number_type(int, low=0, high=1000, what="a whole number"), default=0,
+                   metavar="N", help="extra random starts from the prior box")
     g.add_argument("--robust", default=robust, choices=("none", "huber", "cauchy"), help=robust_help)
-    g.add_argument("--sun-cone", type=float, default=sun_cone, metavar="DEG", help=sun_cone_help)
+    g.add_argument("--sun-cone", type=number_type(float, low=0.0, high=60.0), default=sun_cone, metavar="DEG",
+                   help=sun_cone_help)
     m = p.add_argument_group("posterior")
     m.add_argument("--mcmc", action="store_true",
                    help="sample the posterior with emcee after the fit: OUT/chain.h5 (rewritten as a whole every "
@@ -130,7 +162,23 @@ def check_out_dir(out, force: bool) -> pathlib.Path:
     if path.is_dir() and any(path.iterdir()) and not force:
         raise UsageError(f"output folder {path} exists and is not empty; fix: give another --out, or --force "
                          "to overwrite")
+    check_writable(path)
     return path
+
+
+def check_writable(path: pathlib.Path) -> None:
+    """UsageError unless ``path`` (a folder, existing or to be created) can be written, checked without
+    creating anything: the folder itself if it exists, else its nearest existing parent."""
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise UsageError(f"--out {path}: {probe} is a file, so the folder cannot be created; fix: give another --out")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        where = "" if probe == path else f" (its parent {probe} is not writable)"
+        raise UsageError(f"cannot write the output folder {path}{where}; fix: give an --out you can write to")
 
 
 def enable_float64() -> None:

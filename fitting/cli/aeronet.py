@@ -13,15 +13,16 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, command_line, make_parser, progress, run_guarded, start_fit, write_outputs
+from ._common import (POSITIVE, add_fit_options, command_line, make_parser, progress,
+                      run_guarded, start_fit, write_outputs)
 
 
 def build_parser():
     p = make_parser("aeronet", __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1])
     p.add_argument("path", help="AERONET V2 raw almucantar (.alm) or principal-plane (.ppl) file")
     p.add_argument("--time", metavar="ISO", help="start of one sequence's 1020 nm scan, UTC (default: all)")
-    p.add_argument("--bandwidth", type=float, default=10.0, metavar="NM", help="filter width (default 10 nm)")
-    p.add_argument("--rel-noise", type=float, default=0.05, metavar="F", help="relative noise (default 0.05)")
+    p.add_argument("--bandwidth", type=POSITIVE, default=10.0, metavar="NM", help="filter width (default 10 nm)")
+    p.add_argument("--rel-noise", type=POSITIVE, default=0.05, metavar="F", help="relative noise (default 0.05)")
     p.add_argument("--channels", default="440,500,675,870,1020", metavar="NM,..",
                    help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
     p.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
@@ -60,14 +61,25 @@ def _main(argv) -> int:
     seqs = fitting.load_aeronet_sequences(a.path)
     if a.time is not None:
         seqs = [fitting.find_sequence(seqs, a.time)]
-    progress(f"{len(seqs)} sequence(s) to fit (the first fit compiles, ~30 s) ...")
     inputs = {str(a.path): fitting.file_sha256(a.path)}
+    skipped = []
     for i, q in enumerate(seqs):
-        (res,) = fitting.fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
-                                     noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
-                                     robust=a.robust, sun_cone_deg=a.sun_cone, channels_nm=channels_nm,
-                                     multiple_scattering=a.multiple_scattering, ssa=a.ssa, inputs=inputs,
-                                     argv=command_line("aeronet", argv))
+        try:
+            (res,) = fitting.fit_aeronet(q, free=a.free, model=a.model, solver=a.solver, bandwidth_nm=a.bandwidth,
+                                         noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
+                                         robust=a.robust, sun_cone_deg=a.sun_cone, channels_nm=channels_nm,
+                                         multiple_scattering=a.multiple_scattering, ssa=a.ssa, inputs=inputs,
+                                         argv=command_line("aeronet", argv),
+                                         on_checked=lambda i=i: progress(
+                                             f"[{i + 1}/{len(seqs)}] fitting the sequence at {seqs[i].start_time.isoformat()}"
+                                             f"{' (the first fit compiles, ~30 s)' if i == 0 else ''} ..."))
+        except fitting.InputError as e:
+            if len(seqs) == 1:
+                raise
+            # one bad sequence (damaged rows, too few points) does not stop the others
+            skipped.append(str(e))
+            progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: skipped: {e}")
+            continue
         sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
         res, _ = write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
         ref = res.reference
@@ -80,5 +92,9 @@ def _main(argv) -> int:
                  f"{ours['aod440']['value']:.3f} +- {ours['aod440']['std']:.3f}; {theirs}")
         if len(seqs) == 1:
             print(res.summary())
+    if len(skipped) == len(seqs):
+        raise fitting.InputError(f"no sequence of {a.path} could be fitted (first: {skipped[0]})")
+    if skipped:
+        print(f"{len(skipped)} of {len(seqs)} sequences skipped (see the lines above)")
     print(f"wrote {out}")
     return 0

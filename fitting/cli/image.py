@@ -14,7 +14,8 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, command_line, make_parser, progress, run_guarded, start_fit, write_outputs
+from ._common import (COUNT, POSITIVE, UsageError, add_fit_options, command_line,
+                      make_parser, progress, run_guarded, start_fit, write_outputs)
 
 DESCRIPTION = __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1]
 
@@ -38,15 +39,32 @@ def build_parser():
     g.add_argument("--lon", type=float, metavar="DEG", help="longitude, east positive")
     d = p.add_argument_group("data")
     d.add_argument("--mask", metavar="FILE", help="mask image of the same size (non-zero = use)")
-    d.add_argument("--max-pixels", type=int, default=4096, metavar="N", help="pixel budget (default 4096)")
+    d.add_argument("--max-pixels", type=COUNT, default=4096, metavar="N", help="pixel budget (default 4096)")
     d.add_argument("--gains", action="store_true", help="fit one exposure per colour channel (unknown white balance)")
     d.add_argument("--noise", default="relative", choices=("relative", "poisson-gaussian"))
-    d.add_argument("--rel-noise", type=float, default=0.02, metavar="F", help="relative noise (default 0.02)")
+    d.add_argument("--rel-noise", type=POSITIVE, default=0.02, metavar="F", help="relative noise (default 0.02)")
     d.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
                    help="multiple scattering: auto (default: chosen with --model auto for the scene against an "
                         "all-physics reference) or a fixed setting")
     add_fit_options(p, "c,v; c,v,g when the aureole is in view")
     return p
+
+
+def _check_sun_flags(a) -> None:
+    """One-line UsageError for an incomplete or contradictory sun given by flags."""
+    angles = a.sun_zenith is not None or a.sun_azimuth is not None
+    place = a.lat is not None or a.lon is not None
+    if a.time is not None and angles:
+        raise UsageError("--time and --sun-zenith/--sun-azimuth both give the sun; fix: keep one of the two")
+    if a.time is not None and (a.lat is None or a.lon is None):
+        raise UsageError(f"--time needs the place too (missing {'--lat' if a.lat is None else '--lon'}); fix: add "
+                         "--lat DEG --lon DEG (north and east positive)")
+    if place and a.time is None:
+        raise UsageError("--lat/--lon give a place but no --time; fix: add --time ISO (UTC), or give "
+                         "--sun-zenith and --sun-azimuth instead")
+    if angles and (a.sun_zenith is None) != (a.sun_azimuth is None):
+        raise UsageError(f"{'--sun-zenith' if a.sun_zenith is None else '--sun-azimuth'} is missing; fix: give both "
+                         "--sun-zenith and --sun-azimuth")
 
 
 def _overrides(a, image_shape) -> dict:
@@ -81,9 +99,11 @@ def _main(argv) -> int:
     import fitting
 
     # every input check happens here, once, before anything is compiled (one line on bad input)
+    _check_sun_flags(a)
     overrides = _overrides(a, fitting.image_shape(a.path))
     model, scene = a.model, a.scene
     sidecar = fitting.sidecar_path(a.path)
+    said = []  # progress lines, printed once the inputs passed every check (bad input stays one line)
     if scene is None and sidecar.is_file():
         # an atmos-render output: its sun, camera and model (flags still override the geometry)
         rendered, render_model = fitting.read_render_sidecar(sidecar)
@@ -92,15 +112,15 @@ def _main(argv) -> int:
         overrides = rendered
         if model == "auto":
             model = render_model
-        progress(f"using {sidecar} (atmos-render's sun, camera and model; --scene takes precedence)")
+        said.append(f"using {sidecar} (atmos-render's sun, camera and model; --scene takes precedence)")
     inputs = fitting.load_image_inputs(a.path, scene, overrides=overrides, mask=a.mask)
     h, w = inputs.image.shape
-    progress(f"fitting {a.path} ({w}x{h}, budget {a.max_pixels} pixels; the first fit compiles, ~30 s) ...")
+    said.append(f"fitting {a.path} ({w}x{h}, budget {a.max_pixels} pixels; the first fit compiles, ~30 s) ...")
     res = fitting.fit_image(inputs, free=a.free, model=model, solver=a.solver,
                             noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise), gains=a.gains,
                             robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
                             multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,
-                            argv=command_line("image", argv))
+                            argv=command_line("image", argv), on_checked=lambda: [progress(m) for m in said])
     res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")

@@ -13,16 +13,17 @@ Example:
 
 from __future__ import annotations
 
-from ._common import add_fit_options, command_line, make_parser, progress, run_guarded, start_fit, write_outputs
+from ._common import (POSITIVE, add_fit_options, command_line, make_parser, progress,
+                      run_guarded, start_fit, write_outputs)
 
 
 def build_parser():
     p = make_parser("spectrum", __doc__.split("\n\n")[0] + "\n\n" + __doc__.split("Example:")[1])
     p.add_argument("path", help="sky spectra CSV (long format)")
     p.add_argument("--scene", required=True, metavar="FILE", help="scene JSON with sun and radiance_units")
-    p.add_argument("--bandwidth", type=float, metavar="NM",
+    p.add_argument("--bandwidth", type=POSITIVE, metavar="NM",
                    help="spectral averaging width for the solar irradiance (default: scene bandwidth_nm or 10)")
-    p.add_argument("--rel-noise", type=float, default=0.05, metavar="F",
+    p.add_argument("--rel-noise", type=POSITIVE, default=0.05, metavar="F",
                    help="relative noise when the CSV has no sigma column (default 0.05)")
     p.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
                    help="multiple scattering: auto (default: chosen with the model for the scene; sos-fast for "
@@ -41,12 +42,12 @@ def _main(argv) -> int:
     out = start_fit(a)
     import fitting
 
-    progress(f"fitting {a.path} (the first fit compiles, ~30 s) ...")
     res = fitting.fit_spectra(a.path, a.scene, free=a.free, model=a.model, solver=a.solver,
                               bandwidth_nm=a.bandwidth, noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
                               robust=a.robust, sun_cone_deg=a.sun_cone, multistart=a.multistart,
                               multiple_scattering=a.multiple_scattering, ssa=a.ssa,
-                              argv=command_line("spectrum", argv))
+                              argv=command_line("spectrum", argv),
+                              on_checked=lambda: progress(f"fitting {a.path} (the first fit compiles, ~30 s) ..."))
     res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
     print(res.summary())
     print(f"wrote {out}/result.json")

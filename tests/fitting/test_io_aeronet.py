@@ -38,6 +38,7 @@ def test_synthetic_sequences_and_inversion_match():
     assert [len(q.scans) for q in seqs] == [6, 6] and seqs[0].wavelengths_nm[0] == pytest.approx(1020.2)
     assert seqs[0].inversion is not None and seqs[0].inversion.alpha440_870 == pytest.approx(0.233677)
     assert seqs[0].inversion.ssa[441] == pytest.approx(0.8797) and seqs[1].inversion is None
+    assert seqs[0].inversion.ssa440 == pytest.approx(0.8797)
     pts = seqs[0].points()
     assert pts["radiance"].size == 6 * 75 and np.all(np.isfinite(pts["radiance"]))
     assert pts["time_offset_s"].max() == 400.0
@@ -118,3 +119,13 @@ def test_haifa_camera_day_sequence(shared_dir):
     q = find_sequence(seqs, "2016-10-19T11:26:51Z")
     assert [s.nominal_nm for s in q.scans] == [1020, 1640, 870, 675, 440, 500] and q.inversion is None
     assert q.scans[-1].time.strftime("%H:%M:%S") == "11:32:34"
+
+
+def test_ssa440_is_the_channel_nearest_440_whatever_the_site_calls_it():
+    from fitting._io_aeronet import AeronetInversion
+    from datetime import datetime, timezone
+
+    t = datetime(2020, 1, 1, tzinfo=timezone.utc)
+    assert AeronetInversion(time=t, ssa={439: 0.894, 675: 0.93}).ssa440 == pytest.approx(0.894)
+    assert AeronetInversion(time=t, ssa={441: 0.88, 439: 0.9}).ssa440 in (0.88, 0.9)
+    assert AeronetInversion(time=t, ssa={500: 0.9}).ssa440 is None
