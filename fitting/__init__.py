@@ -40,6 +40,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_plots": ("plot_corner", "plot_image_panels", "plot_observed_vs_fitted", "plot_traces"),
     "_radiance_units": ("fractional_day_of_year",),
     "_result": ("FitResult", "ImageFit", "Posterior"),
+    "_posterior": ("chain_shape", "ensemble_size", "SamplingInterrupted"),
     "_sampling": ("sample_posterior",),
     "_scene": ("Scene", "load_scene"),
     "_solar_position": ("day_of_year", "solar_position"),
@@ -80,6 +81,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._plots import plot_corner, plot_image_panels, plot_observed_vs_fitted, plot_traces  # noqa: F401
     from ._radiance_units import fractional_day_of_year  # noqa: F401
     from ._result import FitResult, ImageFit, Posterior  # noqa: F401
+    from ._posterior import SamplingInterrupted, chain_shape, ensemble_size  # noqa: F401
     from ._sampling import sample_posterior  # noqa: F401
     from ._scene import Scene, load_scene  # noqa: F401
     from ._solar_position import day_of_year, solar_position  # noqa: F401

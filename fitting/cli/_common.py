@@ -211,7 +211,6 @@ def run_guarded(body, argv) -> int:
     line (with what was saved and how to resume, when the interrupt says so) + exit 130."""
     import fitting
 
-    _chain_plan.clear()
     try:
         return int(body(argv) or 0)
     except (UsageError, fitting.InputError) as e:
@@ -226,11 +225,9 @@ def run_guarded(body, argv) -> int:
         print(f"{PROG}: internal error: {type(e).__name__}: {' '.join(str(e).split())} "
               "(set ATMOS_FIT_DEBUG=1 for a traceback)", file=sys.stderr)
         return EXIT_INTERNAL
-    finally:
-        _chain_plan.clear()
 
 
-def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=None):
+def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=None, chain_flags: bool = True):
     """Write result.json, the observed-vs-fitted figure, a photo's images and the MCMC chain plots.
 
     Everything is written from the result alone (``result.image`` for a photo's fitted
@@ -244,13 +241,14 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=No
         result: a FitResult.
         mcmc: (walkers, steps) to sample the posterior first, or None.
         chain: an existing ``out/chain.h5``: ``"resume"`` (continue it by ``steps``), ``"restart"``
-            (replace it), or None (default: what :func:`start_fit` recorded from ``--resume`` /
-            ``--restart-chain``; with neither, an existing chain is refused: ``force`` never deletes one).
+            (replace it), or None (an existing chain is refused: ``force`` never deletes one). The
+            subcommands pass ``a.chain_mode`` (set by :func:`start_fit` from ``--resume`` / ``--restart-chain``).
+        chain_flags: whether the command has ``--resume`` / ``--restart-chain`` (the refusal's fix names them).
     Returns (the result written, which carries the posterior when sampled; the written paths).
     """
     import fitting
 
-    mode = chain if chain is not None else _chain_plan.get("mode")
+    mode = chain
     force = force or mode is not None            # --resume / --restart-chain reuse the folder
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -258,8 +256,7 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=No
         walkers, steps = mcmc
         walkers = 32 if walkers is None else walkers
         chain_path = out / "chain.h5"
-        flags = "mode" in _chain_plan or chain is not None       # the command has --resume / --restart-chain
-        held = check_chain(chain_path, mode, walkers, len(result.theta), flags) if chain_path.exists() else 0
+        held = check_chain(chain_path, mode, walkers, len(result.theta), chain_flags) if chain_path.exists() else 0
         progress(f"MCMC: {walkers} walkers x {steps} steps" + (f", continuing the {held} steps of {chain_path}"
                                                                if mode == "resume" and held else "") + " ...")
         try:
@@ -287,9 +284,9 @@ def start_fit(a):
 
     Returns the output folder (``pathlib.Path``); raises the one-line errors of
     ``parse_free`` / :func:`check_ssa` / :func:`check_mcmc_options` / :func:`check_out_dir` /
-    :func:`check_chains` before anything is written or compiled. Records ``--resume`` /
-    ``--restart-chain`` for :func:`write_outputs` (both reuse the output folder without
-    ``--force``) and sets ``a.walkers`` when it was not given (the chain's own with ``--resume``, else 32).
+    :func:`check_chains` before anything is written or compiled. Sets ``a.chain_mode`` ("resume",
+    "restart" or None) from ``--resume`` / ``--restart-chain`` for :func:`write_outputs` (both reuse the
+    output folder without ``--force``) and sets ``a.walkers`` when it was not given (the chain's own with ``--resume``, else 32).
     """
     if a.free is not None:
         import fitting
@@ -300,13 +297,9 @@ def start_fit(a):
     mode = "resume" if getattr(a, "resume", False) else "restart" if getattr(a, "restart_chain", False) else None
     check_chains(a, pathlib.Path(a.out), mode)   # first: an existing chain's message names --resume / --restart-chain
     out = check_out_dir(a.out, a.force or mode is not None)
-    _chain_plan["mode"] = mode
+    a.chain_mode = mode   # for write_outputs(..., chain=a.chain_mode)
     enable_float64()
     return out
-
-
-# --resume / --restart-chain of the running command, from start_fit to write_outputs (cleared by run_guarded)
-_chain_plan: dict = {}
 
 
 def check_mcmc_options(a) -> None:
@@ -340,10 +333,8 @@ def chain_facts(path) -> tuple:
     """``(walkers, parameters, steps)`` of a chain file; UsageError when it is not a readable emcee chain."""
     import fitting
 
-    from .._posterior import chain_shape
-
     try:
-        return chain_shape(path)
+        return fitting.chain_shape(path)
     except fitting.InputError as e:
         raise UsageError(f"{str(e).split('; fix:')[0]}; fix: --restart-chain to discard it, or give another --out")
 
@@ -352,7 +343,7 @@ def check_chain(path, mode, walkers: int, n_params: int | None = None, flags: bo
     """An existing chain file against the run: refused without ``--resume`` / ``--restart-chain`` (``flags``:
     the command has them, else the fix says to delete it); with ``--resume`` its walkers (and, when known,
     ``n_params``) must match. Returns the steps it holds."""
-    from .._posterior import ensemble_size
+    import fitting
 
     if mode == "restart":
         return 0
@@ -364,7 +355,7 @@ def check_chain(path, mode, walkers: int, n_params: int | None = None, flags: bo
                          f"fix: {fix}")
     if mode == "resume" and steps > 0:
         n_run = n if n_params is None else n_params
-        want = ensemble_size(walkers, n_run)
+        want = fitting.ensemble_size(walkers, n_run)
         if (w, n) != (want, n_run):
             raise UsageError(f"{path} holds {w} walkers x {n} parameters, not {want} x {n_run} (--walkers {walkers}"
                              f"{'' if n_params is None else ' and this fit'}); fix: resume with --walkers {w} and the "

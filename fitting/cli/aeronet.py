@@ -81,7 +81,8 @@ def _main(argv) -> int:
             progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: skipped: {e}")
             continue
         sub = out if len(seqs) == 1 else out / f"{q.start_time.strftime('%Y-%m-%dT%H%M%SZ')}_{q.kind}"
-        res, _ = write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+        res, _ = write_outputs(res, sub, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None,
+                               chain=a.chain_mode)
         ref = res.reference
         ours = ref["ours"]
         theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}"

@@ -12,7 +12,7 @@ Example:
 
 from __future__ import annotations
 
-from ._common import check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
+from ._common import COUNT, check_chain, check_out_dir, command_line, make_parser, progress, run_guarded, write_outputs
 
 
 def build_parser():
@@ -20,8 +20,8 @@ def build_parser():
     p.add_argument("--out", default="atmos-fit-demo", metavar="DIR", help="output folder (default %(default)s)")
     p.add_argument("--force", action="store_true", help="write into an existing non-empty output folder")
     p.add_argument("--mcmc", action="store_true", help="also sample the posterior (slower)")
-    p.add_argument("--walkers", type=int, default=16, metavar="N")
-    p.add_argument("--steps", type=int, default=300, metavar="N")
+    p.add_argument("--walkers", type=COUNT, default=16, metavar="N")
+    p.add_argument("--steps", type=COUNT, default=300, metavar="N")
     return p
 
 
@@ -43,6 +43,8 @@ def _main(argv) -> int:
 
     a = build_parser().parse_args(argv)
     out = check_out_dir(a.out, a.force)
+    if a.mcmc and (out / "chain.h5").exists():  # --force never deletes a chain: refused before the fit
+        check_chain(out / "chain.h5", None, a.walkers, flags=False)
     from ._common import enable_float64
 
     enable_float64()
@@ -56,7 +58,8 @@ def _main(argv) -> int:
     # defaults only (model and multiple scattering chosen for the scene, g free with the aureole in view)
     res = fitting.fit_image(inputs, noise=fitting.NoiseModel(rel=truth["relative_noise"]),
                             argv=command_line("demo", argv))
-    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None,
+                           chain_flags=False)
     dv = res.diagnostics
     print(f"{'':10s}{'estimate':>14s}{'std':>11s}{'truth':>14s}{'pull':>8s}")
     for name in res.free:

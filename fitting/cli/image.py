@@ -121,7 +121,8 @@ def _main(argv) -> int:
                             robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
                             multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,
                             argv=command_line("image", argv), on_checked=lambda: [progress(m) for m in said])
-    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None,
+                           chain=a.chain_mode)
     print(res.summary())
     print(f"wrote {out}/result.json")
     return 0

@@ -48,7 +48,8 @@ def _main(argv) -> int:
                               multiple_scattering=a.multiple_scattering, ssa=a.ssa,
                               argv=command_line("spectrum", argv),
                               on_checked=lambda: progress(f"fitting {a.path} (the first fit compiles, ~30 s) ..."))
-    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None)
+    res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None,
+                           chain=a.chain_mode)
     print(res.summary())
     print(f"wrote {out}/result.json")
     return 0
