@@ -93,7 +93,8 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
         n_rows = len(np.unique(np.round(np.concatenate([view_dirs, sun_dirs], axis=1), 9), axis=0))
         obs, info = spectra_observation(p["wavelength_nm"], view_dirs, sun_dirs, p["radiance"], scale_per_nm=scale,
                                         noise=noise, exposure="fixed", robust=robust, sun_cone_deg=sun_cone_deg,
-                                        pad_to=-(-n_rows // 64) * 64)  # padded: sequences reuse the compiled solver
+                                        pad_to=-(-n_rows // 64) * 64,  # padded: sequences reuse the compiled solver
+                                        duplicates="average")  # the almucantar repeats its 6 deg points
         names_q, fixed_q, ssa_source = aeronet_ssa(ssa, q, names, fixed, notes)
         check_observation(obs, len(names_q), f"radiance (sequence {q.start_time.isoformat()})")
         prepared.append((q, p, view_dirs, sun_dirs, obs, info, notes, names_q, fixed_q, ssa_source))

@@ -282,13 +282,17 @@ def _refuse_duplicates(row: np.ndarray, col: np.ndarray, wls: np.ndarray, key: n
 def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=None, scale_per_nm=None,
                         noise: NoiseModel = NoiseModel(rel=0.05, floor_fraction=0.001),
                         exposure: str = "fixed", robust: str = "none", robust_scale: float = 3.0,
-                        sun_cone_deg: float = DEFAULT_SUN_CONE_DEG,
-                        pad_to: int | None = None) -> tuple[Observation, ObservationInfo]:
+                        sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, pad_to: int | None = None,
+                        duplicates: str = "refuse") -> tuple[Observation, ObservationInfo]:
     """Long-format samples -> an :class:`Observation` with one channel per distinct wavelength.
 
     Samples sharing a view and a sun direction form one row. ``scale_per_nm``
     maps wavelength (nm) -> model-to-data factor (e.g. TOA irradiance); default 1.
     ``sigma`` given per sample means the noise is calibrated (no chi-square scaling).
+    ``duplicates``: samples repeating a view, sun and wavelength are refused (``"refuse"``, the
+    default: a user's file that lists one measurement twice) or averaged (``"average"``: an
+    instrument's deliberate repeats, e.g. AERONET's two 6 deg almucantar points; given sigmas
+    combine as sqrt(sum sigma^2) / n, a noise model is applied to the mean).
 
     Raises:
         InputError: no sample outside the sun cone and above the horizon.
@@ -315,14 +319,22 @@ def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=N
     row = row.reshape(-1)
     n, c = uniq.shape[0], wls.size
     obs, wt = np.zeros((n, c)), np.zeros((n, c))
-    _refuse_duplicates(row, col, wls, uniq)
-    obs[row, col] = y
+    if duplicates == "refuse":
+        _refuse_duplicates(row, col, wls, uniq)
+    elif duplicates != "average":
+        raise ValueError(f"duplicates={duplicates!r}: use 'refuse' or 'average'")
+    count = np.zeros((n, c))
+    np.add.at(count, (row, col), 1.0)
+    np.add.at(obs, (row, col), y)
+    obs = obs / np.maximum(count, 1.0)        # repeated measurements averaged (one per entry otherwise)
     wt[row, col] = 1.0
+    n_averaged = int(np.sum(count > 1))
     if sg is None:
         s_full = noise.sigma(obs, wt > 0)
     else:
-        s_full = np.ones((n, c))
-        s_full[row, col] = sg
+        var = np.zeros((n, c))
+        np.add.at(var, (row, col), sg ** 2)
+        s_full = np.where(count > 0, np.sqrt(var) / np.maximum(count, 1.0), 1.0)
     s_full = np.where(wt > 0, s_full, 1.0)
     factor = np.ones(c) if scale_per_nm is None else np.asarray([scale_per_nm(w) for w in wls], float)
     arrays = {"view_dirs": uniq[:, :3], "sun_dirs": uniq[:, 3:], "observed": obs, "sigma": s_full,
@@ -332,4 +344,6 @@ def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=N
     info = ObservationInfo(rows=np.arange(n), n_rows_used=n, channel_names=tuple(f"{w:g}nm" for w in wls),
                            masked=masked, sigma_calibrated=sigma is not None,
                            wavelengths_nm=tuple(float(w) for w in wls))
+    if n_averaged:
+        info.notes.append(f"{n_averaged} repeated measurements (same direction and wavelength) averaged")
     return _build(arrays, exposure, robust, robust_scale), info

@@ -178,3 +178,20 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def test_deliberate_repeats_are_averaged_when_asked():
+    """AERONET repeats its 6 deg almucantar points: averaged (given sigmas combined), not one dropped."""
+    from fitting._observation import spectra_observation
+
+    views = np.array([[0.0, 0.6, 0.8], [0.0, 0.6, 0.8], [0.6, 0.0, 0.8]])
+    suns = np.broadcast_to([0.0, 0.0, 1.0], views.shape)
+    obs, info = spectra_observation([500.0] * 3, views, suns, [1.0, 3.0, 5.0], sigma=[0.3, 0.4, 0.1],
+                                    duplicates="average")
+    values = sorted(np.asarray(obs.observed)[:, 0].tolist())
+    assert values == pytest.approx([2.0, 5.0]) and info.n_rows_used == 2
+    sig = np.asarray(obs.sigma)[np.argsort(np.asarray(obs.observed)[:, 0]), 0]
+    assert sig == pytest.approx([0.25, 0.1])
+    assert any("1 repeated measurements" in n for n in info.notes)
+    with pytest.raises(InputError, match="repeat a direction and wavelength"):
+        spectra_observation([500.0] * 3, views, suns, [1.0, 3.0, 5.0])
