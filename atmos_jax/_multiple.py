@@ -4,7 +4,11 @@
 aerosol Legendre moments and beam air masses for ``Model.multiple_scattering``
 (``"sos"``, ``"sos-fast"`` or ``"sos:N,L,M,K[,O]"``), calls the SOS kernel
 (``atmos_jax._sos``) and applies the sun-path ozone transmittance and the
-below-horizon fade. The result adds to the single-scattered sky.
+below-horizon fade. The result adds to the single-scattered sky; it is >= 0
+(the kernel clamps its azimuth series at 0) and uses the aerosol asymmetry
+clipped to the supported range ``G_MIN ... G_MAX`` of ``atmos_jax._params``
+(concrete values outside are rejected by ``Params``; traced ones are clipped
+here, with zero derivative outside).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from ._band_optics import band_coefficients, ozone_air_mass, ozone_tau
 from ._constants import EARTH_RADIUS_M
 from ._numerics import safe_div, safe_sqrt
 from ._optical import chapman_function
+from ._params import G_MAX, G_MIN
 from ._phase import cornette_shanks_phase
 from ._sos import diffuse_radiance_layered
 from ._sos_tables import atmosphere_layers, sos_config
@@ -25,12 +30,15 @@ __all__ = ["multiple_scattering_radiance"]
 
 
 def _aerosol_moments(params, model, n_terms: int, dtype):
-    """Aerosol Legendre moments ``chi_0 .. chi_L`` (L + 1,): HG ``g^l``; Cornette-Shanks by quadrature."""
+    """Aerosol Legendre moments ``chi_0 .. chi_L`` (L + 1,): HG ``g^l``; Cornette-Shanks by quadrature.
+
+    ``g`` is clipped to ``[G_MIN, G_MAX]`` (dimensionless) first.
+    """
     g = jnp.asarray(params.g, dtype)
+    g = jnp.where(g > G_MAX, G_MAX, jnp.where(g < G_MIN, G_MIN, g))  # full derivative at the bounds (clip halves it)
     if model.aerosol_phase == "hg":
-        ell = jnp.arange(n_terms + 1, dtype=dtype)
-        gs = jnp.clip(g, -0.999, 0.999)
-        return jnp.where(ell == 0, 1.0, jnp.sign(gs) ** ell * jnp.exp(ell * jnp.log(jnp.maximum(jnp.abs(gs), 1e-30))))
+        # g^l as a running product: exact, with the right derivative l g^(l-1) also at g = 0
+        return jnp.cumprod(jnp.concatenate([jnp.ones((1,), dtype), jnp.broadcast_to(g, (n_terms,))]))
     x, w = np.polynomial.legendre.leggauss(256)
     p = cornette_shanks_phase(jnp.asarray(x, dtype), g) * (4.0 * jnp.pi)
     leg = np.polynomial.legendre.legvander(x, n_terms).T  # (L+1, 256)

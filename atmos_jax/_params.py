@@ -8,7 +8,9 @@ are what users should compare with photometer retrievals.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._coefficients import (
@@ -28,6 +30,9 @@ from ._numerics import float_array
 __all__ = [
     "Params",
     "PARAMETER_NAMES",
+    "G_MIN",
+    "G_MAX",
+    "check_asymmetry",
     "aerosol_optical_depth",
     "angstrom_exponent",
     "turbidity",
@@ -36,6 +41,41 @@ __all__ = [
 
 #: Parameters a fit may free, in canonical order.
 PARAMETER_NAMES = ("c", "v", "K", "p_n", "g")
+
+#: Supported Henyey-Greenstein asymmetry, inclusive (dimensionless). The single-scattering
+#: quadrature handles any |g| < 1; the bounds are the multiple-scattering solver's
+#: (``atmos_jax._sos``), measured by ``python -m benchmarks.nonnegative_sweep --g-accuracy``
+#: (error of the multiple-scattered part against a 16-stream, 32-mode SOS, relative to the sky,
+#: max over the dome at AOD 0.2 / 0.5 / 1.5): delta-M removes only a forward peak, so a backward
+#: one rings in the truncated Legendre series: ``sos`` 2.6-5.2 % at g = -0.8, 23-70 % at -0.9,
+#: 200-810 % at -0.95 (before the delta-M fix -0.95 gave radiance -1e2 ... -1e9). 0.95 is the
+#: fitting box's upper bound; ``sos`` is already 18-117 % off there (RMS 7-26 %; 2.6-9 % at 0.8),
+#: the azimuth series truncated at ``n_modes = n_streams`` (2 n_streams modes: 19 %).
+G_MIN, G_MAX = -0.8, 0.95
+
+
+def check_asymmetry(g) -> None:
+    """Raise ``ValueError`` when a concrete ``g`` (number or array) lies outside ``[G_MIN, G_MAX]``.
+
+    Traced values (inside ``jit``/``vmap``/``grad``) cannot be checked and pass.
+
+    Example:
+        >>> check_asymmetry(0.76)
+        >>> check_asymmetry(-0.95)
+        Traceback (most recent call last):
+        ...
+        ValueError: g = -0.95 is outside the supported range -0.8 ... 0.95; use a Henyey-Greenstein asymmetry in that range (aerosols: about 0.6 ... 0.8)
+    """
+    if isinstance(g, jax.core.Tracer):
+        return
+    arr = np.asarray(g)
+    dtype = arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64
+    arr = arr.astype(dtype)
+    ok = (arr >= np.asarray(G_MIN, dtype)) & (arr <= np.asarray(G_MAX, dtype))  # the bounds as stored in dtype
+    if not np.all(ok):
+        bad = arr[~ok].ravel()[0] if arr.ndim else arr
+        raise ValueError(f"g = {float(bad):g} is outside the supported range {G_MIN:g} ... {G_MAX:g}; use a "
+                         f"Henyey-Greenstein asymmetry in that range (aerosols: about 0.6 ... 0.8)")
 
 
 class Params(eqx.Module):
@@ -47,7 +87,12 @@ class Params(eqx.Module):
         v: Junge exponent (Angstrom exponent ``v - 2``), 2 ... 5.
         K: Mie factor K at 550 nm; K(lambda) follows Preetham's v = 4 curve.
         p_n: Rayleigh depolarization factor (0.0279 physical, 0.035 seed).
-        g: Henyey-Greenstein asymmetry of the aerosol phase function, (-1, 1).
+        g: Henyey-Greenstein asymmetry of the aerosol phase function, ``G_MIN ... G_MAX``
+            (-0.8 ... 0.95, inclusive; see ``G_MIN``). A concrete value outside raises
+            ``ValueError`` at construction and in :meth:`replace`. Traced values (inside
+            ``jit``/``vmap``/``grad``) cannot be checked: there the multiple-scattering term
+            uses ``g`` clipped to the range (zero derivative outside it), single scattering
+            uses ``g`` as given (Henyey-Greenstein is valid for any ``|g| < 1``).
         rayleigh_scale_height: m (8000).
         aerosol_scale_height: m (1200).
         aerosol_ssa: aerosol single-scattering albedo (1 = no absorption).
@@ -71,6 +116,9 @@ class Params(eqx.Module):
     ground_albedo: Float[Array, ""] = eqx.field(converter=float_array, default=0.0)
     ozone_du: Float[Array, ""] = eqx.field(converter=float_array, default=300.0)
 
+    def __check_init__(self):
+        check_asymmetry(self.g)
+
     @classmethod
     def from_turbidity(cls, turbidity: float, **kwargs) -> "Params":
         """Parameters with the aerosol amount of Preetham's turbidity (other fields as given).
@@ -90,6 +138,8 @@ class Params(eqx.Module):
 
     def replace(self, **changes) -> "Params":
         """A copy with the named fields replaced."""
+        if "g" in changes:
+            check_asymmetry(changes["g"])
         new = self
         for name, value in changes.items():
             new = eqx.tree_at(lambda p, n=name: getattr(p, n), new, float_array(value))

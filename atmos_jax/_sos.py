@@ -31,6 +31,23 @@ Method (scalar radiative transfer, Chandrasekhar 1950; Lenoble 1985, ch. 6):
   source-function integration on ``n_out`` fixed view elevations
   (uniform in elevation, horizon to zenith), then linearly interpolated to each
   requested view elevation and summed over ``cos(m phi)``.
+* Non-negativity (a documented correction, ``_to_directions``): the azimuth
+  series stops at ``n_modes`` (``sos``: 8, ``sos-fast``: 4) while the scaled
+  phase function has ``2 n_streams`` Legendre terms (16, 8). For strongly
+  forward-scattering, hazy skies with a low sun (g >= 0.9, AOD(550) >= 0.8,
+  sun zenith 60-81 deg) the truncated series rings (Gibbs) to negative values
+  near the horizon, 60-110 deg in azimuth from the sun. The summed radiance is
+  clamped at 0 (``max(., 0)``: zero derivative where clamped, finite
+  everywhere). Measured with ``benchmarks/nonnegative_sweep.py``'s draws (16
+  views each, float64, the kernel with and without the clamp): 10,000 random
+  draws in the fitting box change 0 (``sos-fast``) and 3 (``sos``) of 480,000
+  values, by at most 4.1e-4 (1/sr per unit irradiance; 1.6 % of that sky's
+  maximum); the 1152 box corners x suns change 76 / 50 values, by at most
+  2.8e-3 / 1.2e-3 and at most 2.6 % / 3.4 % of the sky's maximum (worst: AOD 3,
+  v 2, g 0.95, ssa 0.5, sun zenith 60 deg). The
+  converged solution (``2 n_streams`` modes) is >= 0 there and the clamp moves
+  the value toward it; the ``sos`` error at g 0.95 is dominated by the same
+  mode truncation (see ``G_MAX`` in ``atmos_jax._params``).
 
 Assumptions / limits: scalar (no polarization: the Coulson tables include it,
 costing up to ~1-2 % for Rayleigh at tau 0.25); plane-parallel diffuse field
@@ -178,7 +195,11 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
 
 
 def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig):
-    """Interpolate (B, M, O) to views: linear in elevation, ``sum_m I^m cos(m phi)`` -> (P, B)."""
+    """Interpolate (B, M, O) to views: linear in elevation, ``sum_m I^m cos(m phi)`` -> (P, B), clamped at 0.
+
+    The clamp removes the negative ringing of the azimuth series truncated at ``n_modes``
+    (module docstring: where and how large); ``jnp.maximum`` has derivative 0 where it clamps.
+    """
     t = sos_tables(cfg)
     e = jnp.arcsin(jnp.clip(mu_v, 0.0, 1.0))
     s = e / t["d_elev"]
@@ -189,17 +210,23 @@ def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig):
     for _ in range(2, cfg.n_modes):
         cheb.append(2.0 * cos_raz * cheb[-1] - cheb[-2])
     cm = jnp.stack(cheb[: cfg.n_modes])  # (M, P)
-    return jnp.einsum("bmp,mp->pb", vals, cm)
+    return jnp.maximum(jnp.einsum("bmp,mp->pb", vals, cm), 0.0)
 
 
 def _layer_optics(tau_r, tau_a, ssa_a, chi_a, gamma, cfg: SOSConfig):
-    """Delta-M scaled layer optics. tau_r, tau_a: (B, n) extinction; chi_a: (B, L+1) aerosol moments."""
+    """Delta-M scaled layer optics. tau_r, tau_a: (B, n) extinction; chi_a: (B, L+1) aerosol moments.
+
+    The truncated fraction is ``f = chi_L`` for a forward-peaked phase (``chi_1 > 0``) and 0
+    otherwise: delta-M removes a *forward* peak. (``chi_L = g^L > 0`` also for a backward HG,
+    ``g < 0``, where ``f = g^L`` gave ``|chi'_1| > 1``, a scaled phase function that is not
+    one, and diverging orders: radiance -1e2 ... -1e9 at g = -0.95.)
+    """
     L = 2 * cfg.n_streams
     dtype = tau_r.dtype
     chi_r = jnp.zeros((L,), dtype).at[0].set(1.0)
     if L > 2:
         chi_r = chi_r.at[2].set((1.0 - gamma) / (10.0 * (1.0 + 2.0 * gamma)))
-    f = chi_a[:, L][:, None]  # (B, 1)
+    f = jnp.where(chi_a[:, 1] > 0.0, jnp.clip(chi_a[:, L], 0.0, 0.999), 0.0)[:, None]  # (B, 1)
     s_a = tau_a * ssa_a
     dtau = tau_r + tau_a - f * s_a
     s_scaled = tau_r[..., None] * chi_r + s_a[..., None] * (chi_a[:, None, :L] - f[..., None])  # (B, n, L)

@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     atm.add_argument("--v", type=float, help="Junge exponent v (Angstrom exponent v - 2)")
     atm.add_argument("--K", type=float, help="Mie factor K at 550 nm")
     atm.add_argument("--p-n", type=float, dest="p_n", metavar="P", help="Rayleigh depolarization factor")
-    atm.add_argument("--g", type=float, help="Henyey-Greenstein asymmetry, -1 < g < 1")
+    atm.add_argument("--g", type=float, help="Henyey-Greenstein asymmetry, -0.8 ... 0.95 (the range the SOS handles)")
     cam = sky.add_argument_group("camera (override scene / --camera-json fields)")
     cam.add_argument("--camera", choices=("pinhole", "fisheye-equidistant", "equirectangular"),
                      help="camera model (default fisheye-equidistant)")
@@ -146,10 +146,12 @@ def _sun_angles(args, scene: dict) -> tuple[float, float]:
 
 def _params(args, turbidity_default: float = 3.0):
     from . import Params
+    from ._params import G_MAX, G_MIN
 
     fields = {name: getattr(args, name) for name in ("v", "K", "p_n", "g") if getattr(args, name, None) is not None}
-    if fields.get("g") is not None and not -1.0 < fields["g"] < 1.0:
-        raise UsageError(f"--g {fields['g']} is outside (-1, 1)", "give an asymmetry such as 0.76")
+    if fields.get("g") is not None and not G_MIN <= fields["g"] <= G_MAX:
+        raise UsageError(f"--g {fields['g']} is outside the supported range {G_MIN:g} ... {G_MAX:g} "
+                         "(the multiple-scattering solver's)", "give an asymmetry in that range such as 0.76")
     if fields.get("p_n") is not None and not 0.0 <= fields["p_n"] < 0.5:
         raise UsageError(f"--p-n {fields['p_n']} is not a plausible depolarization factor",
                          "use 0.0279 (physical) or 0.035 (seed)")
