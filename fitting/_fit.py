@@ -23,7 +23,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import atmos_jax
+
 from ._diagnostics import diagnose, linearize
+from ._errors import InputError
 from ._fit_quality import assess_fit
 from ._least_squares import make_args, solve
 from ._observation import NoiseModel, check_observation
@@ -79,6 +82,11 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     fixed_all = dict(DEFAULT_FIXED, **canonical_values(fixed))
     start_all = dict(DEFAULT_START, **{k: v for k, v in fixed_all.items() if k not in fp.names and k != "c"})
     start_all.update(canonical_values(start))
+    for what, values in (("fixed", fixed_all), ("start", start_all)):
+        try:
+            atmos_jax.check_asymmetry(values["g"])
+        except ValueError as e:
+            raise InputError(f"{what} {e}".split("; use")[0], "give g within the range the model supports") from None
     args = make_args(obs, fp, model, fixed_all)
     theta0 = fp.theta_from_values(start_all)
     starts = fp.random_starts(multistart, seed=1) if multistart else None

@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 import atmos_jax as aj
 from atmos_jax import cli_render
-from atmos_jax._params import G_MAX, G_MIN, check_asymmetry
+from atmos_jax import G_MAX, G_MIN, check_asymmetry
 
 BOX = {"aod550": (1e-3, 3.0), "v": (2.0, 5.0), "K": (0.656, 0.69), "p_n": (0.0, 0.1), "g": (0.0, 0.95),
        "aerosol_ssa": (0.5, 1.0), "ground_albedo": (0.0, 0.9)}

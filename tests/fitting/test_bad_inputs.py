@@ -195,3 +195,14 @@ def test_deliberate_repeats_are_averaged_when_asked():
     assert any("1 repeated measurements" in n for n in info.notes)
     with pytest.raises(InputError, match="repeat a direction and wavelength"):
         spectra_observation([500.0] * 3, views, suns, [1.0, 3.0, 5.0])
+
+
+def test_a_fixed_g_the_model_does_not_support_is_an_input_error():
+    from fitting import fit_observation
+    from fitting._observation import spectra_observation
+
+    views = np.asarray([[0.0, np.sin(t), np.cos(t)] for t in np.radians([10, 20, 30, 40, 50])])
+    obs, info = spectra_observation([500.0] * 5, views, np.broadcast_to([0.0, 0.0, 1.0], views.shape),
+                                    [1.0, 1.1, 1.2, 1.3, 1.4], exposure="global")
+    with pytest.raises(InputError, match=r"fixed g = 0.99 is outside the supported range"):
+        fit_observation(obs, info, free=("c",), fixed={"g": 0.99})
