@@ -79,12 +79,15 @@ def test_auto_model_for_measured_directions_judges_the_lowest_sun_at_the_measure
                                                                                                   180.0])))
     suns = np.asarray([aj.sun_direction(20.0, 180.0), aj.sun_direction(25.0, 182.0)])
     notes = []
-    mdl, facts = auto_model_directions(aj.Model(), views, suns, (440.0, 675.0, 870.0, 1020.0), notes)
+    # the quadrature alone (multiple_scattering="off"): what is judged here is which sun and bands; that
+    # multiple scattering is switched on against the all-physics reference is tests/atmos_jax/test_auto.py's
+    # and the AERONET default-path test's (tests/fitting/test_real_data.py)
+    mdl, facts = auto_model_directions(aj.Model(), views, suns, (440.0, 675.0, 870.0, 1020.0), notes,
+                                       multiple_scattering="off")
     assert facts["judged_sun_zenith_deg"] == pytest.approx(25.0, abs=1e-6)
     assert facts["judged_wavelengths_nm"] == [440.0, 870.0, 1020.0]
     assert facts["met"] and facts["error_rms"] <= facts["tolerance"]
     assert mdl.geometry == "plane-parallel"  # high sun, upward views
-    assert mdl.multiple_scattering != "none"  # judged against the all-physics reference
     assert notes and notes[0].startswith("model auto: plane-parallel")
 
 
