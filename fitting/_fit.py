@@ -86,7 +86,8 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
         try:
             atmos_jax.check_asymmetry(values["g"])
         except ValueError as e:
-            raise InputError(f"{what} {e}".split("; use")[0], "give g within the range the model supports") from None
+            problem = str(e).partition("; ")[0]  # check_asymmetry's "g = ... is outside ...; use ..."
+            raise InputError(f"{what} {problem}", "give g within the range the model supports") from None
     args = make_args(obs, fp, model, fixed_all)
     theta0 = fp.theta_from_values(start_all)
     starts = fp.random_starts(multistart, seed=1) if multistart else None

@@ -13,6 +13,8 @@ Example:
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ._errors import InputError
@@ -21,7 +23,7 @@ from ._fit import DEFAULT_FREE_ABSOLUTE, fit_observation, require_float64
 from ._fit_spectra import DEFAULT_MS_ABSOLUTE
 from ._io_aeronet import AeronetSequence, find_sequence, load_aeronet_sequences
 from ._model_choice import auto_model_directions, is_auto, multiple_scattering_words, with_multiple_scattering
-from ._observation import NoiseModel, check_observation, spectra_observation
+from ._observation import NoiseModel, Observation, ObservationInfo, check_observation, spectra_observation
 from ._parameters import parse_free
 from ._radiance_units import ABSOLUTE_UNITS, fractional_day_of_year, unit_scale
 from ._result import FitResult
@@ -97,15 +99,16 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                                         duplicates="average")  # the almucantar repeats its 6 deg points
         names_q, fixed_q, ssa_source = aeronet_ssa(ssa, q, names, fixed, notes)
         check_observation(obs, len(names_q), f"radiance (sequence {q.start_time.isoformat()})")
-        prepared.append((q, p, view_dirs, sun_dirs, obs, info, notes, names_q, fixed_q, ssa_source))
+        prepared.append(_Prepared(q, p["wavelength_nm"], view_dirs, sun_dirs, obs, info, notes, names_q, fixed_q,
+                                  ssa_source))
     if on_checked is not None:
         on_checked()
     choice, choice_notes = None, []
     if is_auto(model):
         # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
-        base, choice = auto_model_directions(base, np.concatenate([item[2] for item in prepared]),
-                                             np.concatenate([item[3] for item in prepared]),
-                                             np.unique(np.concatenate([item[1]["wavelength_nm"] for item in prepared])),
+        base, choice = auto_model_directions(base, np.concatenate([s.view_dirs for s in prepared]),
+                                             np.concatenate([s.sun_dirs for s in prepared]),
+                                             np.unique(np.concatenate([s.wavelength_nm for s in prepared])),
                                              choice_notes, multiple_scattering=ms_mode)
     out = []
     for q, _, _, _, obs, info, notes, names_q, fixed_q, ssa_source in prepared:
@@ -122,6 +125,21 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                                    argv=argv, noise=noise, model_choice=choice,
                                    reference=lambda diag, q=q: _aeronet_reference(q, diag)))
     return out
+
+
+class _Prepared(NamedTuple):
+    """One sequence's data, built and checked before the model choice and the fits."""
+
+    sequence: AeronetSequence
+    wavelength_nm: np.ndarray
+    view_dirs: np.ndarray
+    sun_dirs: np.ndarray
+    obs: Observation
+    info: ObservationInfo
+    notes: list
+    free: tuple
+    fixed: dict | None
+    ssa_source: str
 
 
 def _aeronet_points(q, keep_nm):

@@ -69,7 +69,7 @@ class AeronetScan:
     time : datetime (UTC, aware) - scan start
     wavelength_nm : float (e.g. 1020.2); nominal_nm : int (e.g. 1020)
     sun_zenith_deg : float - the file's SZA for this scan (apparent, refracted)
-    sun_azimuth_deg : float - computed (NOAA) from time and site, clockwise from north
+    sun_azimuth_deg : float - computed (NREL SPA, pvlib) from time and site, clockwise from north
     scan_angle_deg : ndarray - the header angle of each column (by position)
     view_zenith_deg : ndarray - view zenith per point
     view_relative_azimuth_deg : ndarray - view azimuth minus sun azimuth, deg, in (-180, 180]
@@ -241,7 +241,7 @@ def read_aeronet_sky(path, damaged: list | None = None) -> list[AeronetScan]:
     except ValueError:
         raise InputError(f"AERONET file {p.name} line 4: angle columns are not numbers", "give an unmodified download") from None
     ncol = len(head)
-    scans = []
+    rows = []  # the scans' fields but the sun azimuth (one SPA call for all, below)
     for lineno, line in enumerate(lines[4:], start=5):
         if not line.strip():
             continue
@@ -259,7 +259,7 @@ def read_aeronet_sky(path, damaged: list | None = None) -> list[AeronetScan]:
         except InputError as e:
             if damaged is None:
                 raise
-            damaged.append((lineno, e.problem if hasattr(e, "problem") else str(e)))
+            damaged.append((lineno, e.problem))
             continue
         wl = vals[0] * 1000.0
         sza = float(vals[1])
@@ -278,19 +278,16 @@ def read_aeronet_sky(path, damaged: list | None = None) -> list[AeronetScan]:
         rel = (rel + 180.0) % 360.0 - 180.0
         rel = np.where(rel == -180.0, 180.0, rel)
         nominal = int(min(NOMINAL_NM, key=lambda n: abs(n - wl)))
-        scans.append(AeronetScan(kind=kind, time=t, wavelength_nm=float(wl), nominal_nm=nominal,
-                                 sun_zenith_deg=sza, sun_azimuth_deg=float("nan"), scan_angle_deg=angles.copy(),
-                                 view_zenith_deg=vz, view_relative_azimuth_deg=rel,
-                                 view_azimuth_deg=rel.copy(), radiance=rad, site=site, path=p,
-                                 line=lineno, n_below_horizon=n_below))
-    if not scans:
+        rows.append(dict(kind=kind, time=t, wavelength_nm=float(wl), nominal_nm=nominal, sun_zenith_deg=sza,
+                         scan_angle_deg=angles.copy(), view_zenith_deg=vz, view_relative_azimuth_deg=rel,
+                         radiance=rad, site=site, path=p, line=lineno, n_below_horizon=n_below))
+    if not rows:
         raise InputError(f"AERONET file {p.name} has no data rows", "give a file with scans")
     # the sun's azimuth of every scan in one SPA call (the file gives the zenith)
-    _, azimuths = solar_positions([s.time for s in scans], site.latitude_deg, site.longitude_deg)
-    for scan, saz in zip(scans, azimuths):
-        scan.sun_azimuth_deg = float(saz)
-        scan.view_azimuth_deg = (float(saz) + scan.view_relative_azimuth_deg) % 360.0
-    return scans
+    _, azimuths = solar_positions([r["time"] for r in rows], site.latitude_deg, site.longitude_deg)
+    return [AeronetScan(**r, sun_azimuth_deg=float(saz),
+                        view_azimuth_deg=(float(saz) + r["view_relative_azimuth_deg"]) % 360.0)
+            for r, saz in zip(rows, azimuths)]
 
 
 def group_sequences(scans, max_gap_s: float = 600.0, inversions=None,

@@ -139,11 +139,17 @@ def _srgb_decode(x: np.ndarray) -> np.ndarray:
     return np.asarray(colour.models.eotf_sRGB(x), dtype=np.float64)
 
 
+def _alpha_index(spec) -> int:
+    """The file's alpha channel: the one its header declares, else one named ``A``; -1 without alpha."""
+    names = [n.upper() for n in spec.channelnames]
+    return spec.alpha_channel if spec.alpha_channel >= 0 else (names.index("A") if "A" in names else -1)
+
+
 def _rgb_channels(spec, nch: int) -> list[int]:
     names = [n.upper() for n in spec.channelnames]
     if all(c in names for c in ("R", "G", "B")):
         return [names.index("R"), names.index("G"), names.index("B")]
-    alpha = spec.alpha_channel
+    alpha = _alpha_index(spec)
     chans = [i for i in range(nch) if i != alpha and names[i] not in ("A", "Z")]
     return chans[:3]
 
@@ -212,8 +218,7 @@ def read_image(path, encoding: str | None = None, saturation_level: float | None
 
 def _transparent(arr: np.ndarray, spec) -> np.ndarray:
     """(H, W) True where the file's alpha channel is below fully opaque (all False without alpha)."""
-    names = [n.upper() for n in spec.channelnames]
-    alpha = spec.alpha_channel if spec.alpha_channel >= 0 else (names.index("A") if "A" in names else -1)
+    alpha = _alpha_index(spec)
     if alpha < 0 or alpha >= arr.shape[2]:
         return np.zeros(arr.shape[:2], bool)
     a = arr[:, :, alpha]
@@ -271,8 +276,9 @@ def validate_image(image: SkyImage, mask: np.ndarray | None = None, min_pixels: 
     """Check that an image has enough usable pixels; return the usable mask.
 
     Usable = inside ``mask`` (if given), finite in every channel, not
-    saturated, and opaque where the file has an alpha channel. Raises InputError when the image is all non-finite, all
-    saturated, entirely black (no positive value), or has fewer than
+    saturated, and opaque where the file has an alpha channel. Raises
+    InputError when the image is all non-finite, all saturated, entirely
+    black (no positive value), has no opaque pixel, or has fewer than
     ``min_pixels`` usable pixels.
 
     Returns
@@ -288,8 +294,8 @@ def validate_image(image: SkyImage, mask: np.ndarray | None = None, min_pixels: 
     if image.transparent is not None and image.transparent.any():
         inside = inside & ~image.transparent
         if not inside.any():
-            raise InputError(f"{name}: its alpha channel marks every pixel{' inside the mask' if mask is not None else ''} "
-                             "as transparent", "save the sky opaque (alpha 1 where there is sky), or drop the alpha "
+            where = " inside the mask" if mask is not None else ""
+            raise InputError(f"{name}: its alpha channel marks every pixel{where} as transparent", "save the sky opaque (alpha 1 where there is sky), or drop the alpha "
                              "channel")
     finite = inside & ~image.nonfinite
     if not finite.any():

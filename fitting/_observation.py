@@ -263,17 +263,16 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
     return _build(arrays, exposure, robust, robust_scale), info
 
 
-def _refuse_duplicates(row: np.ndarray, col: np.ndarray, wls: np.ndarray, key: np.ndarray) -> None:
-    """InputError when two samples share a view direction, sun direction and wavelength."""
-    flat = row.astype(np.int64) * wls.size + col
-    values, counts = np.unique(flat, return_counts=True)
-    if np.any(counts > 1):
-        first = int(values[np.argmax(counts > 1)])
-        r, c = divmod(first, wls.size)
+def _refuse_duplicates(count: np.ndarray, wls: np.ndarray, key: np.ndarray) -> None:
+    """InputError when two samples share a view direction, sun direction and wavelength (``count``: (rows,
+    wavelengths) samples per entry; ``key``: the rows' view and sun directions)."""
+    if np.any(count > 1):
+        r, c = np.argwhere(count > 1)[0]
         v = key[r, :3]
         zen = np.degrees(np.arccos(np.clip(v[2], -1.0, 1.0)))
         azi = np.degrees(np.arctan2(v[0], v[1])) % 360.0
-        raise InputError(f"{int(np.sum(counts - 1))} sample(s) repeat a direction and wavelength already given "
+        extra = int(np.sum(count[count > 1] - 1))
+        raise InputError(f"{extra} sample(s) repeat a direction and wavelength already given "
                          f"(e.g. {wls[c]:g} nm at view zenith {zen:.2f} deg, azimuth {azi:.2f} deg), which would "
                          "count one measurement twice", "average repeated measurements into one row (with their "
                          "sigma), or drop the duplicates")
@@ -319,12 +318,12 @@ def spectra_observation(wavelength_nm, view_dirs, sun_dirs, radiance, *, sigma=N
     row = row.reshape(-1)
     n, c = uniq.shape[0], wls.size
     obs, wt = np.zeros((n, c)), np.zeros((n, c))
-    if duplicates == "refuse":
-        _refuse_duplicates(row, col, wls, uniq)
-    elif duplicates != "average":
+    if duplicates not in ("refuse", "average"):
         raise ValueError(f"duplicates={duplicates!r}: use 'refuse' or 'average'")
     count = np.zeros((n, c))
     np.add.at(count, (row, col), 1.0)
+    if duplicates == "refuse":
+        _refuse_duplicates(count, wls, uniq)
     np.add.at(obs, (row, col), y)
     obs = obs / np.maximum(count, 1.0)        # repeated measurements averaged (one per entry otherwise)
     wt[row, col] = 1.0
