@@ -295,8 +295,8 @@ def validate_image(image: SkyImage, mask: np.ndarray | None = None, min_pixels: 
         inside = inside & ~image.transparent
         if not inside.any():
             where = " inside the mask" if mask is not None else ""
-            raise InputError(f"{name}: its alpha channel marks every pixel{where} as transparent", "save the sky opaque (alpha 1 where there is sky), or drop the alpha "
-                             "channel")
+            raise InputError(f"{name}: its alpha channel marks every pixel{where} as transparent",
+                             "save the sky opaque (alpha 1 where there is sky), or drop the alpha channel")
     finite = inside & ~image.nonfinite
     if not finite.any():
         raise InputError(f"{name} has no finite pixel{' inside the mask' if mask is not None else ''} "
