@@ -248,7 +248,14 @@ def fit_many(items, out=None, *, options=None, batch_size: int = DEFAULT_BATCH_S
     """
     from ._batch_table import error_row, plot_time_series, table_frame, table_row, write_table
 
+    from ._result import provenance
+
+    if workers or scheduler:
+        from ._dask import require_dask
+
+        require_dask()  # one line naming the extra, before anything is read or compiled
     defaults = dict(options or {})
+    items_source = items if isinstance(items, (str, pathlib.Path)) else f"{len(items)} items"
     items = _as_items(items)
     out = pathlib.Path(out) if out is not None else None
     rows: dict[str, list] = {}
@@ -295,10 +302,10 @@ def fit_many(items, out=None, *, options=None, batch_size: int = DEFAULT_BATCH_S
         if workers or scheduler:
             from ._dask import run_tasks_on_dask
 
-            run_tasks_on_dask(tasks, record, n_workers=workers or None, scheduler=scheduler)
+            run_tasks_on_dask(tasks, record, run_task, n_workers=workers or None, scheduler=scheduler)
         else:
             for task in tasks:
-                record(run_task(task), task)
+                record(_guarded(task), task)
     finally:
         if bar is not None:
             bar.close()
@@ -308,7 +315,19 @@ def fit_many(items, out=None, *, options=None, batch_size: int = DEFAULT_BATCH_S
             out.mkdir(parents=True, exist_ok=True)
             write_table(table, out)
             plot_time_series(table, out / "timeseries.png")
+            write_json(out / "batch.json", {"source": str(items_source), "n_items": len(table),
+                                            "n_errors": int(sum(r.get("status") == "error" for r in flat)),
+                                            "n_fitted_this_run": len(results), "provenance": provenance(None, argv)})
     return table, results
+
+
+def _guarded(task: BatchTask) -> list:
+    """:func:`run_task`, with an unexpected error failing the task's items only (one line each)."""
+    try:
+        return run_task(task)
+    except Exception as e:  # noqa: BLE001 - fault isolation: the batch goes on
+        kind = "image" if task.kind == "images" else task.item.kind
+        return [(i, kind, None, f"internal error: {type(e).__name__}: {' '.join(str(e).split())}") for i in task.ids]
 
 
 def _owner(item_id: str, task: BatchTask) -> str:

@@ -21,6 +21,7 @@ COMMANDS = {
     "image": ("fitting.cli.image", "fit a sky photograph (EXR/PNG/...)"),
     "spectrum": ("fitting.cli.spectrum", "fit sky radiance spectra (long CSV + scene)"),
     "aeronet": ("fitting.cli.aeronet", "fit AERONET almucantar / principal-plane sequences"),
+    "batch": ("fitting.cli.batch", "fit many skies (manifest CSV or case folders): one compile per shape, Dask"),
     "demo": ("fitting.cli.demo", "fit the bundled synthetic sky image and compare with its truth"),
 }
 USAGE = "usage: atmos-fit {image,spectrum,aeronet,demo} ... [-h]"
