@@ -45,6 +45,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_scene": ("Scene", "load_scene"),
     "_solar_position": ("day_of_year", "solar_position"),
     "_ssa": ("apply_ssa",),
+    "_batch": ("fit_many",),
+    "_manifest": ("ManifestItem", "manifest_items", "read_manifest"),
+    "_dask": ("require_dask",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)
@@ -86,3 +89,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._scene import Scene, load_scene  # noqa: F401
     from ._solar_position import day_of_year, solar_position  # noqa: F401
     from ._ssa import apply_ssa  # noqa: F401
+    from ._batch import fit_many  # noqa: F401
+    from ._manifest import ManifestItem, manifest_items, read_manifest  # noqa: F401
+    from ._dask import require_dask  # noqa: F401
