@@ -92,7 +92,7 @@ def run_task(task: BatchTask) -> list:
 
 
 def _run_images(task: BatchTask) -> list:
-    import jax
+    import jax.numpy as jnp
 
     from ._batch_prepare import finish_image, fixed_and_start
     from ._batch_solve import pad_observation, solve_batch, stack_args
@@ -114,17 +114,16 @@ def _run_images(task: BatchTask) -> list:
     reweighted = list(ok)
     if any(ok):
         # sigma from the fitted values, then the whole chunk solved once more (one shape; failed items discarded)
-        stacked = stack_args(args)
+        # (the per-item linearization the diagnostics compile anyway: no extra compile for a vmapped one)
         theta = np.stack([s.theta for s in sols])
-        (pred, exposure), _ = jax.vmap(linearize)(jax.numpy.asarray(theta), stacked)
-        pred, exposure = np.asarray(pred), np.asarray(exposure)
         args2 = []
         for i, (p, a, (fp, fixed_all, _)) in enumerate(zip(items, args, setups)):
             if not ok[i]:
                 args2.append(a)
                 continue
+            (pred, exposure), _ = linearize(jnp.asarray(theta[i]), a)
             used = np.asarray(a.obs.weight) > 0
-            sigma = np.where(used, p.noise.sigma(exposure[i][None, :] * pred[i], used), 1.0)
+            sigma = np.where(used, p.noise.sigma(np.asarray(exposure)[None, :] * np.asarray(pred), used), 1.0)
             args2.append(make_args(_with_sigma(a.obs, sigma), fp, task.model, fixed_all))
         sols2 = solve_batch(stack_args(args2), theta, solver, max_steps=max_steps)
         for i in range(len(items)):

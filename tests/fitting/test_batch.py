@@ -1,0 +1,133 @@
+"""Batch fits (fitting.fit_many, atmos-fit batch): vectorized = single fits, one trace per shape, fault
+isolation, resume, the table. Tiny 32x32 fisheye skies, single scattering, one compile per shape."""
+
+import json
+
+import equinox as eqx
+import numpy as np
+import pytest
+
+import fitting
+from atmos_jax import write_exr
+from fitting._batch_solve import batch_solve_function
+from fitting.cli import main
+
+from ._synthetic import CAMERAS, SUN, noisy_sky
+
+pytest.importorskip("pandas")
+pytest.importorskip("pyarrow")
+
+OPTIONS = {"model": "fast", "multiple_scattering": "none", "max_pixels": 384, "free": "c,v"}
+SEEDS = (41, 42, 43)
+TIMES = ("2024-05-01T10:00:00Z", "2024-05-01T10:00:30Z", "2024-05-01T10:01:00Z")
+
+
+def _write_case(d):
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "scene.json").write_text(json.dumps({"sun": SUN, "camera": CAMERAS["fisheye"]}))
+    rows = ["id,kind,data,scene,time"]
+    for k, (seed, t) in enumerate(zip(SEEDS, TIMES)):
+        write_exr(d / f"sky{k}.exr", noisy_sky("fisheye", seed).pixels, overwrite=True)
+        rows.append(f"f{k},image,sky{k}.exr,scene.json,{t}")
+    rows += ["missing,image,nope.exr,scene.json,", "f1,image,sky1.exr,scene.json,",
+             "empty,image,dark.exr,scene.json,"]
+    write_exr(d / "dark.exr", np.zeros((32, 32, 3)), overwrite=True)
+    (d / "frames.csv").write_text("\n".join(rows) + "\n")
+    return d / "frames.csv"
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    d = tmp_path_factory.mktemp("batch")
+    manifest = _write_case(d / "case")
+    before = eqx.debug.get_num_traces(batch_solve_function)
+    table, results = fitting.fit_many(manifest, d / "out", options=OPTIONS, batch_size=2)
+    traces = eqx.debug.get_num_traces(batch_solve_function) - before
+    return d, manifest, table, results, traces
+
+
+def test_vectorized_batch_equals_single_fits(batch):
+    d, _, table, results, _ = batch
+    assert set(results) == {"f0", "f1", "f2"}
+    for k in (0, 2):  # f2 sits in the padded chunk
+        single = fitting.fit_image(str(d / "case" / f"sky{k}.exr"), str(d / "case" / "scene.json"),
+                                   model="fast", multiple_scattering="none", max_pixels=384, free="c,v")
+        many = results[f"f{k}"]
+        assert many.status == single.status == "converged"
+        for name in ("c", "v"):
+            a, b, s = many.diagnostics.values[name], single.diagnostics.values[name], single.diagnostics.std[name]
+            assert abs(a - b) <= max(1e-6 * abs(b), 0.01 * s), (name, a, b, s)
+            assert many.diagnostics.std[name] == pytest.approx(s, rel=1e-4)
+        assert many.diagnostics.reduced_chi2 == pytest.approx(single.diagnostics.reduced_chi2, rel=1e-6)
+        assert many.notes[:len(single.notes) - 1] == single.notes[:len(single.notes) - 1]
+        row = table[table["id"] == f"f{k}"].iloc[0]
+        assert row["aod_550"] == pytest.approx(single.diagnostics.derived["aod_550"][0], rel=1e-6)
+        assert row["v_std"] == pytest.approx(single.diagnostics.std["v"], rel=1e-4)
+
+
+def test_one_trace_per_shape(batch):
+    *_, traces = batch
+    # three items in two chunks of two (the last padded): one shape, one trace of the vectorized solve
+    assert traces == 1
+
+
+def test_bad_items_get_one_line_and_the_others_fit(batch):
+    _, _, table, _, _ = batch
+    assert list(table["id"]) == ["f0", "f1", "f2", "missing", "f1#line6", "empty"]
+    status = dict(zip(table["id"], table["status"]))
+    errors = dict(zip(table["id"], table["error"]))
+    assert [status[f"f{k}"] for k in range(3)] == ["converged"] * 3
+    assert "nope.exr" in errors["missing"] and "given twice" in errors["f1#line6"]
+    assert status["empty"] == "error" and "fix:" in errors["empty"]
+    assert all("\n" not in errors[i] for i in ("missing", "f1#line6", "empty"))
+
+
+def test_outputs_table_and_time_series(batch):
+    import pandas as pd
+
+    d, *_ = batch
+    out = d / "out"
+    for k in range(3):
+        res = json.loads((out / f"f{k}" / "result.json").read_text())
+        assert res["status"] == "converged" and res["observation"]["max_pixels"] == 384
+    parquet = pd.read_parquet(out / "results.parquet")
+    csv = pd.read_csv(out / "results.csv")
+    assert list(parquet["id"]) == list(csv["id"])
+    for col in ("status", "n_warnings", "c", "c_std", "v", "v_std", "aod_550", "aod_550_std", "reduced_chi2",
+                "model_geometry", "model_nodes", "multiple_scattering", "wall_time_s", "time"):
+        assert col in parquet.columns
+    assert (out / "timeseries.png").stat().st_size > 1000
+    assert json.loads((out / "batch.json").read_text())["n_errors"] == 3
+
+
+def test_resume_skips_finished_items_and_refits_changed_ones(batch):
+    d, manifest, table, _, _ = batch
+    out = d / "out"
+    before = eqx.debug.get_num_traces(batch_solve_function)
+    again, results = fitting.fit_many(manifest, out, options=OPTIONS, batch_size=2)
+    assert results == {}
+    cols = ["id", "status", "aod_550"]
+    assert again[cols].fillna(0).equals(table[cols].fillna(0))
+    for k, seed in ((0, 51), (2, 52)):  # new content under the same names: those two are fitted again
+        write_exr(d / "case" / f"sky{k}.exr", noisy_sky("fisheye", seed).pixels, overwrite=True)
+    changed, results = fitting.fit_many(manifest, out, options=OPTIONS, batch_size=2)
+    assert set(results) == {"f0", "f2"}
+    assert eqx.debug.get_num_traces(batch_solve_function) == before  # the same shape: no new trace
+    new = dict(zip(changed["id"], changed["aod_550"]))
+    old = dict(zip(table["id"], table["aod_550"]))
+    assert new["f1"] == old["f1"] and new["f0"] != old["f0"]
+
+
+def test_cli_batch(batch, tmp_path, capsys):
+    d, manifest, *_ = batch
+    assert main(["batch", str(manifest), "--out", str(tmp_path / "cli"), "--workers", "0", "--model", "fast",
+                 "--multiple-scattering", "none", "--max-pixels", "384", "--free", "c,v", "--batch-size", "2",
+                 "--no-progress"]) == 0
+    said = capsys.readouterr()
+    assert "3 of 6 items fitted" in said.out and "nope.exr" in said.err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("id,kind,data\n")
+    assert main(["batch", str(bad), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no column scene" in err and "fix:" in err
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,94 @@
+"""Batch manifests: the CSV and case-folder readers and their bad inputs (no fit, no compile)."""
+
+import pytest
+
+from fitting import InputError, manifest_items, read_manifest
+
+
+@pytest.fixture()
+def folder(tmp_path):
+    (tmp_path / "a.exr").write_bytes(b"x")
+    (tmp_path / "b.exr").write_bytes(b"x")
+    (tmp_path / "scene.json").write_text("{}")
+    (tmp_path / "x.alm").write_text("")
+    return tmp_path
+
+
+def _manifest(folder, text):
+    path = folder / "m.csv"
+    path.write_text(text)
+    return path
+
+
+def test_rows_paths_and_options(folder):
+    items = read_manifest(_manifest(folder, "id,kind,data,scene,time,free,max_pixels,ssa,gains\n"
+                                            "a,image,a.exr,scene.json,2024-05-01T10:00:00Z,\"c,v\",512,0.9,yes\n"
+                                            "b,image,b.exr,scene.json,,,,,\n"
+                                            "site,aeronet,x.alm,,,,,aeronet,\n"))
+    assert [i.id for i in items] == ["a", "b", "site"] and all(i.error is None for i in items)
+    a, b, site = items
+    assert a.data == folder / "a.exr" and a.scene == folder / "scene.json" and a.time == "2024-05-01T10:00:00Z"
+    assert a.options == {"free": "c,v", "max_pixels": 512, "ssa": 0.9, "gains": True}
+    assert b.options == {} and b.time is None
+    assert site.scene is None and site.options == {"ssa": "aeronet"}
+
+
+@pytest.mark.parametrize("header, words", [
+    ("id,kind,data\n", "no column scene"),
+    ("id,data\n", "no column kind, scene"),
+    ("id,kind,data,scene,fre\n", "unknown column 'fre' (did you mean 'free'?)"),
+    ("id,kind,data,scene,id\n", "repeats the column id"),
+])
+def test_bad_header_is_one_line(folder, header, words):
+    with pytest.raises(InputError) as e:
+        read_manifest(_manifest(folder, header + "a,image,a.exr,scene.json\n"))
+    assert words in str(e.value) and "\n" not in str(e.value) and "fix:" in str(e.value)
+
+
+def test_bad_rows_keep_their_error_and_the_others_stay(folder):
+    items = read_manifest(_manifest(folder, "id,kind,data,scene,max_pixels\n"
+                                            "a,image,a.exr,scene.json,\n"
+                                            "a,image,b.exr,scene.json,\n"
+                                            "c,image,missing.exr,scene.json,\n"
+                                            "d,photo,a.exr,scene.json,\n"
+                                            "e,image,a.exr,nope.json,\n"
+                                            "f,image,a.exr,scene.json,-3\n"
+                                            "g,spectrum,a.exr,,\n"
+                                            "b,image,b.exr,scene.json,\n"))
+    errors = {i.id: i.error for i in items}
+    assert errors["a"] is None and errors["b"] is None
+    assert "given twice" in errors["a#line3"]
+    assert "does not exist" in errors["c"] and "missing.exr" in errors["c"]
+    assert "unknown kind 'photo'" in errors["d"]
+    assert "scene file 'nope.json' does not exist" in errors["e"]
+    assert "max_pixels '-3' is not valid" in errors["f"]
+    assert "needs a scene file" in errors["g"]
+    assert all("\n" not in (e or "") and "fix:" in e for e in errors.values() if e)
+
+
+def test_empty_or_missing_manifest(tmp_path):
+    with pytest.raises(InputError, match="is empty"):
+        read_manifest(_manifest(tmp_path, "\n"))
+    with pytest.raises(InputError, match="does not exist"):
+        manifest_items(tmp_path / "none.csv")
+
+
+def test_case_folders_and_globs(tmp_path):
+    for name in ("day1", "day2"):
+        d = tmp_path / "cases" / name
+        d.mkdir(parents=True)
+        (d / "sky.exr").write_bytes(b"x")
+        (d / "scene.json").write_text("{}")
+    bad = tmp_path / "cases" / "day3"
+    bad.mkdir()
+    (bad / "one.exr").write_bytes(b"x")
+    (bad / "two.png").write_bytes(b"x")
+    (bad / "scene.json").write_text("{}")
+    items = manifest_items(tmp_path / "cases")
+    assert [i.id for i in items] == ["day1", "day2", "day3"]
+    assert items[0].kind == "image" and items[0].data.name == "sky.exr" and items[0].error is None
+    assert "exactly one data file" in items[2].error
+    assert [i.id for i in manifest_items(str(tmp_path / "cases" / "day[12]"))] == ["day1", "day2"]
+    assert [i.id for i in manifest_items(tmp_path / "cases" / "day1")] == ["day1"]
+    with pytest.raises(InputError, match="holds no case folder"):
+        manifest_items(str(tmp_path / "nothing*"))
