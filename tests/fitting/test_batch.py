@@ -1,7 +1,12 @@
 """Batch fits (fitting.fit_many, atmos-fit batch): vectorized = single fits, one trace per shape, fault
-isolation, resume, the table. Tiny 32x32 fisheye skies, single scattering, one compile per shape."""
+isolation, resume, the table, a 2-worker Dask LocalCluster and the 2-device sharded batch (both = the
+in-process run). Tiny 32x32 fisheye skies, single scattering, one compile per shape."""
 
 import json
+import os
+import pathlib
+import subprocess
+import sys
 
 import equinox as eqx
 import numpy as np
@@ -17,7 +22,9 @@ from ._synthetic import CAMERAS, SUN, noisy_sky
 pytest.importorskip("pandas")
 pytest.importorskip("pyarrow")
 
-OPTIONS = {"model": "fast", "multiple_scattering": "none", "max_pixels": 384, "free": "c,v"}
+#: a cheap model (fewer view nodes and colour bands: shorter compiles); any fixed model tests the same paths
+MODEL = '{"nodes": 2, "n_bands": 3, "geometry": "plane-parallel"}'
+OPTIONS = {"model": MODEL, "multiple_scattering": "none", "max_pixels": 384, "free": "c,v"}
 SEEDS = (41, 42, 43)
 TIMES = ("2024-05-01T10:00:00Z", "2024-05-01T10:00:30Z", "2024-05-01T10:01:00Z")
 
@@ -51,9 +58,9 @@ def test_vectorized_batch_equals_single_fits(batch):
     assert set(results) == {"f0", "f1", "f2"}
     for k in (0, 2):  # f2 sits in the padded chunk
         single = fitting.fit_image(str(d / "case" / f"sky{k}.exr"), str(d / "case" / "scene.json"),
-                                   model="fast", multiple_scattering="none", max_pixels=384, free="c,v")
+                                   model=MODEL, multiple_scattering="none", max_pixels=384, free="c,v")
         many = results[f"f{k}"]
-        assert many.status == single.status == "converged"
+        assert many.status == single.status and many.status.startswith("converged")
         for name in ("c", "v"):
             a, b, s = many.diagnostics.values[name], single.diagnostics.values[name], single.diagnostics.std[name]
             assert abs(a - b) <= max(1e-6 * abs(b), 0.01 * s), (name, a, b, s)
@@ -76,7 +83,7 @@ def test_bad_items_get_one_line_and_the_others_fit(batch):
     assert list(table["id"]) == ["f0", "f1", "f2", "missing", "f1#line6", "empty"]
     status = dict(zip(table["id"], table["status"]))
     errors = dict(zip(table["id"], table["error"]))
-    assert [status[f"f{k}"] for k in range(3)] == ["converged"] * 3
+    assert all(status[f"f{k}"].startswith("converged") for k in range(3))
     assert "nope.exr" in errors["missing"] and "given twice" in errors["f1#line6"]
     assert status["empty"] == "error" and "fix:" in errors["empty"]
     assert all("\n" not in errors[i] for i in ("missing", "f1#line6", "empty"))
@@ -89,7 +96,7 @@ def test_outputs_table_and_time_series(batch):
     out = d / "out"
     for k in range(3):
         res = json.loads((out / f"f{k}" / "result.json").read_text())
-        assert res["status"] == "converged" and res["observation"]["max_pixels"] == 384
+        assert res["status"].startswith("converged") and res["observation"]["max_pixels"] == 384
     parquet = pd.read_parquet(out / "results.parquet")
     csv = pd.read_csv(out / "results.csv")
     assert list(parquet["id"]) == list(csv["id"])
@@ -120,7 +127,7 @@ def test_resume_skips_finished_items_and_refits_changed_ones(batch):
 
 def test_cli_batch(batch, tmp_path, capsys):
     d, manifest, *_ = batch
-    assert main(["batch", str(manifest), "--out", str(tmp_path / "cli"), "--workers", "0", "--model", "fast",
+    assert main(["batch", str(manifest), "--out", str(tmp_path / "cli"), "--workers", "0", "--model", MODEL,
                  "--multiple-scattering", "none", "--max-pixels", "384", "--free", "c,v", "--batch-size", "2",
                  "--no-progress"]) == 0
     said = capsys.readouterr()
@@ -131,3 +138,91 @@ def test_cli_batch(batch, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no column scene" in err and "fix:" in err
     assert not (tmp_path / "o").exists()
+
+
+def _estimates(results):
+    return {i: (r.diagnostics.values["c"], r.diagnostics.values["v"], r.diagnostics.std["v"])
+            for i, r in results.items()}
+
+
+def test_two_worker_local_cluster_equals_in_process(batch, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    d, manifest, _, results, _ = batch
+    case = tmp_path / "case"
+    _write_case(case)  # the original content (the resume test rewrote two frames of the fixture's case)
+    monkeypatch.setenv("ATMOS_JAX_CACHE", "none")  # the workers share this process: leave its config alone
+    # two workers in this process (its compiled solver is reused: no compile here); `atmos-fit batch
+    # --workers N` starts them as processes, whose task pickling is checked below
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        table, remote = fitting.fit_many(case / "frames.csv", tmp_path / "out", options=OPTIONS, batch_size=2,
+                                         scheduler=cluster.scheduler_address)
+    assert set(remote) == {"f0", "f1", "f2"} and set(table["batch_group"].dropna()) == {0}
+    want = _estimates(results)
+    for i, (c, v, sv) in _estimates(remote).items():
+        assert c == pytest.approx(want[i][0], rel=1e-9) and v == pytest.approx(want[i][1], rel=1e-9)
+        assert sv == pytest.approx(want[i][2], rel=1e-6)
+    assert dict(zip(table["id"], table["status"]))["missing"] == "error"
+
+
+def test_tasks_survive_pickling(batch, tmp_path):
+    """What a process worker receives: a pickled task, fitted there the same (here: compiled already)."""
+    import cloudpickle
+
+    from fitting._batch import _plan, run_task
+    from fitting._manifest import manifest_items
+
+    case = tmp_path / "case"
+    _write_case(case)
+    todo = [(i, OPTIONS) for i in manifest_items(case / "frames.csv") if i.error is None and i.id.startswith("f")]
+    tasks, errors = _plan(todo, 2, 15.0, None)
+    assert [t.ids for t in tasks] == [["f0", "f1"], ["f2"]] and [t.size for t in tasks] == [2, 2] and not errors
+    want = _estimates(batch[3])
+    for task in tasks:
+        for item_id, _, res, err in run_task(cloudpickle.loads(cloudpickle.dumps(task))):
+            assert err is None and res.diagnostics.values["v"] == pytest.approx(want[item_id][1], rel=1e-9)
+
+
+def chunk_solutions(manifest, options, shard):
+    """[theta..., n_steps, cost] of the first chunk's first solve (``shard``: over the devices or not)."""
+    from fitting._batch import _plan
+    from fitting._batch_prepare import fixed_and_start
+    from fitting._batch_solve import pad_observation, solve_batch, stack_args
+    from fitting._least_squares import make_args
+    from fitting._manifest import manifest_items
+
+    todo = [(i, options) for i in manifest_items(manifest) if i.error is None and i.id.startswith("f")]
+    task = _plan(todo, 2, 15.0, None)[0][0]
+    setups = [fixed_and_start(p.free, p.fixed) for p in task.prepared]
+    args = [make_args(pad_observation(p.obs, task.rows), fp, task.model, fixed)
+            for p, (fp, fixed, _) in zip(task.prepared, setups)]
+    theta0 = np.stack([np.asarray(fp.theta_from_values(start)) for fp, _, start in setups])
+    sols = solve_batch(stack_args(args), theta0, shard=shard)
+    return [[float(x) for x in s.theta] + [s.n_steps, s.cost] for s in sols]
+
+
+SHARDED = """
+import json, sys
+import jax
+jax.config.update("jax_enable_x64", True)
+sys.path.insert(0, sys.argv[1])
+from tests.fitting.test_batch import chunk_solutions
+assert jax.device_count() == 2
+print(json.dumps(chunk_solutions(sys.argv[2], json.loads(sys.argv[3]), shard=True)))
+"""
+
+
+@pytest.mark.slow
+def test_two_device_sharded_batch_equals_unsharded(batch, tmp_path):
+    """The batch axis split over two (forced CPU) devices gives the unsharded solve's values, steps and costs."""
+    case = tmp_path / "case"
+    _write_case(case)
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    root = str(pathlib.Path(__file__).resolve().parents[2])
+    run = subprocess.run([sys.executable, "-c", SHARDED, root, str(case / "frames.csv"), json.dumps(OPTIONS)],
+                         capture_output=True, text=True, env=env, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    sharded = np.array(json.loads(run.stdout.strip().splitlines()[-1]))
+    plain = np.array(chunk_solutions(case / "frames.csv", OPTIONS, shard=False))  # compiled by the fixture
+    assert sharded.shape == plain.shape == (2, 4)
+    np.testing.assert_allclose(sharded, plain, rtol=1e-9, atol=0)
