@@ -24,12 +24,12 @@ Example:
 
 from __future__ import annotations
 
-import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._export_cache import persistent_call
 from ._geometry import sun_direction
 from ._model import Model
 from ._params import Params
@@ -128,9 +128,13 @@ def scene_sample(scene, max_samples: int = 256, seed: int = 0):
     return sun, views, (Params() if params is None else params)
 
 
-@functools.partial(jax.jit, static_argnums=3)
-def _radiance(views, sun, params, model):
+def _radiance_program(views, sun, params, model):
     return sky_radiance(views, sun, params, model)
+
+
+def _radiance(views, sun, params, model):
+    """``sky_radiance`` of one candidate, compiled once per (model, shapes) and kept across processes."""
+    return persistent_call(_radiance_program, views, sun, params, model)
 
 
 def _errors(value, ref):
@@ -147,11 +151,14 @@ def _profiled(value, ref):
     return value * factor
 
 
-@functools.partial(jax.jit, static_argnums=(4, 5))
-def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
-    """The multiple-scattering term alone, in the model's channels (as ``sky_radiance`` adds it)."""
+def _diffuse_program(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
     wl = jnp.asarray(np.asarray(wavelengths_nm) * 1e-9, mu_view.dtype)
     return to_channels(multiple_scattering_radiance(mu_view, cos_theta, mu_sun, params, model, wl), model)
+
+
+def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
+    """The multiple-scattering term alone, in the model's channels (as ``sky_radiance`` adds it)."""
+    return persistent_call(_diffuse_program, mu_view, cos_theta, mu_sun, params, model, tuple(wavelengths_nm))
 
 
 def _judged_errors(value, total, exposure_free):

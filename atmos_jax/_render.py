@@ -32,6 +32,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._constants import HORIZON_TOLERANCE
+from ._export_cache import persistent_call
 from ._numerics import float_array
 from ._sky import sky_radiance
 
@@ -137,9 +138,15 @@ def render(
         >>> render(cam, sun_direction(60.0, 200.0), Params(), model, chunk_pixels=256).shape
         (16, 32, 3)
     """
-    fn = sky_radiance if radiance_fn is None else radiance_fn
     sun_dir = jnp.asarray(sun_dir)
-    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), fn, radiance_fn is None)
+    if radiance_fn is None:  # the package's model: kept across processes when a compilation cache is set
+        return persistent_call(_render_sky, camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid))
+    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
+
+
+def _render_sky(camera, sun_dir, params, model, chunk_pixels, mask_invalid):
+    """:func:`render` with the package's ``sky_radiance`` (dark chunks skipped)."""
+    return _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, sky_radiance, True)
 
 
 @eqx.filter_jit

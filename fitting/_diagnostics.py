@@ -117,8 +117,18 @@ def _linearize_impl(theta, args: FitArgs):
     return jax.vmap(lambda d: jax.jvp(f, (theta,), (d,)), out_axes=(None, 0))(eye)
 
 
-#: jitted :func:`_linearize_impl`; the fit core reuses it for the reweighting (one compile serves both)
-linearize = eqx.filter_jit(_linearize_impl)
+def _linearize_arrays(theta, args: FitArgs):
+    (m, e), (dm, de) = _linearize_impl(theta, args)
+    return m, e, dm, de
+
+
+def linearize(theta, args: FitArgs):
+    """``((m, e), (dm, de))`` of :func:`_linearize_impl`, compiled once per args structure (kept across
+    processes when a compilation cache is set); the fit core reuses it for the reweighting."""
+    import atmos_jax
+
+    m, e, dm, de = atmos_jax.persistent_call(_linearize_arrays, theta, args)
+    return (m, e), (dm, de)
 _robust_slope = eqx.filter_jit(lambda r, kind, k: jax.vmap(jax.grad(lambda x: robust_transform(x, kind, k)))(r))
 
 

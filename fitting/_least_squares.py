@@ -36,6 +36,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int
 
+import atmos_jax
+
 from ._errors import InputError
 from ._observation import Observation
 from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonical_values
@@ -212,8 +214,14 @@ def _solve_impl(theta0, args, solver, max_steps):
     return sol.value, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
 
 
-#: the jitted solve (module level: one compile per args structure; tests may wrap it)
-_solve = eqx.filter_jit(_solve_impl)
+def _solve_arrays(theta0, args, solver, max_steps):
+    """``_solve_impl`` with the outcome as its integer code (a program of arrays only, for ``persistent_call``)."""
+    value, result, steps, cost = _solve_impl(theta0, args, solver, max_steps)
+    return value, jax.tree_util.tree_leaves(result)[0], steps, cost
+
+
+#: the structure of an ``optx.RESULTS`` member: one integer leaf (its code)
+_RESULT_TREE = jax.tree_util.tree_structure(optx.RESULTS.successful)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,7 +258,11 @@ def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rt
     candidates = [np.asarray(theta0, float)] + ([np.asarray(s, float) for s in starts] if starts is not None else [])
     best, costs, total_steps = None, [], 0
     for t0 in candidates:
-        value, result, steps, cost = _solve(jnp.asarray(t0), args, opt, int(max_steps))
+        # one compile per args structure; with a compilation cache set (the CLI) the traced program is
+        # kept on disk too, so a second process on a same-shaped scene does not trace it again
+        value, code, steps, cost = atmos_jax.persistent_call(_solve_arrays, jnp.asarray(t0), args, opt,
+                                                             int(max_steps))
+        result = jax.tree_util.tree_unflatten(_RESULT_TREE, [code])
         cost = float(cost)
         costs.append(cost)
         total_steps += int(steps)

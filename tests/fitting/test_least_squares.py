@@ -41,8 +41,8 @@ def test_uncertainty_calibration_over_seeds():
 
 
 def test_second_fit_of_same_shape_does_not_retrace(monkeypatch):
-    traced = eqx.debug.assert_max_traces(lsq._solve_impl, max_traces=1)
-    monkeypatch.setattr(lsq, "_solve", eqx.filter_jit(traced))
+    traced = eqx.debug.assert_max_traces(lsq._solve_arrays, max_traces=1)
+    monkeypatch.setattr(lsq, "_solve_arrays", traced)
     r1 = _fit("fisheye", seed=2)
     r2 = _fit("fisheye", seed=3)
     assert r1.status == r2.status == "converged"
