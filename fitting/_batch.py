@@ -85,10 +85,12 @@ def chunk_sizes(n_items: int, batch_size: int, multiple: int = 1) -> int:
 # ----------------------------------------------------------------------------- worker side
 
 def run_task(task: BatchTask) -> list:
-    """Fit one task; returns [(id, kind, FitResult or None, error line or None, time)] (worker side too)."""
+    """Fit one task; returns [(id, kind, FitResult or None, error line or None)] (worker side too)."""
     if task.kind == "images":
         return _run_images(task)
-    return _run_single(task)
+    from ._batch_single import run_single_item
+
+    return run_single_item(task.item, task.options, task.argv)
 
 
 def _run_images(task: BatchTask) -> list:
@@ -148,42 +150,6 @@ def _with_sigma(obs, sigma):
     import jax.numpy as jnp
 
     return eqx.tree_at(lambda o: o.sigma, obs, jnp.asarray(sigma, obs.sigma.dtype))
-
-
-def _single_kwargs(opts: dict) -> dict:
-    from ._observation import NoiseModel
-
-    kw = {k: opts[k] for k in ("free", "ssa", "model", "solver", "max_steps", "multiple_scattering", "robust")
-          if k in opts}
-    if "sun_cone" in opts:
-        kw["sun_cone_deg"] = opts["sun_cone"]
-    if "rel_noise" in opts or "noise" in opts:
-        kw["noise"] = NoiseModel(kind=opts.get("noise", "relative"), rel=float(opts.get("rel_noise", 0.05)),
-                                 floor_fraction=0.001)
-    return kw
-
-
-def _run_single(task: BatchTask) -> list:
-    item, opts = task.item, task.options
-    try:
-        if item.kind == "spectrum":
-            from ._fit_spectra import fit_spectra
-
-            res = fit_spectra(str(item.data), str(item.scene), argv=task.argv, **_single_kwargs(opts))
-            return [(item.id, item.kind, res, None)]
-        from ._fit_aeronet import fit_aeronet
-
-        results = fit_aeronet(str(item.data), item.time, argv=task.argv, **_single_kwargs(opts))
-        if item.time is not None:
-            return [(item.id, item.kind, results[0], None)]
-        out = []
-        for r in results:
-            start = r.observation["sequence_start"]
-            stamp = start.replace("-", "").replace(":", "").replace("+0000", "Z").replace("+00:00", "Z")
-            out.append((f"{item.id}_{stamp}", item.kind, r, None))
-        return out
-    except InputError as e:
-        return [(item.id, item.kind, None, str(e))]
 
 
 # ----------------------------------------------------------------------------- main side

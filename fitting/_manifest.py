@@ -80,11 +80,18 @@ def _positive(text: str) -> float:
     return value
 
 
+def _sequences(text: str) -> str:
+    word = text.strip().lower()
+    if word not in ("all", "inversion"):
+        raise ValueError("use all or inversion")
+    return word
+
+
 #: fit options a manifest column (or a batch default) may set, with their parsers
 OPTION_COLUMNS = {
     "free": str, "ssa": _ssa, "model": str, "multiple_scattering": str, "solver": str, "robust": str,
     "max_pixels": _positive_int, "max_steps": _positive_int, "gains": _bool, "noise": str, "rel_noise": _positive,
-    "sun_cone": _non_negative, "mask": str,
+    "sun_cone": _non_negative, "mask": str, "sequences": _sequences,
 }
 
 
