@@ -74,12 +74,11 @@ class BatchTask:
 
 
 def chunk_sizes(n_items: int, batch_size: int, multiple: int = 1) -> int:
-    """The one chunk size of a group of ``n_items``: the group in ceil(n / batch_size) equal chunks,
-    rounded up to a multiple of 4 and of ``multiple`` (the device count); the last chunk is padded."""
+    """The one chunk size of a group of ``n_items``: the group cut into ceil(n / batch_size) equal chunks,
+    rounded up to a multiple of ``multiple`` (the device count); the last chunk is padded by repetition."""
     n_chunks = max(1, math.ceil(n_items / max(1, batch_size)))
     size = math.ceil(n_items / n_chunks)
-    step = 4 * multiple // math.gcd(4, multiple)
-    return min(max(1, size), n_items) if n_items < step else math.ceil(size / step) * step
+    return math.ceil(size / multiple) * multiple
 
 
 # ----------------------------------------------------------------------------- worker side

@@ -78,8 +78,10 @@ def pad_observation(obs: Observation, n_rows: int) -> Observation:
               "observed": grow(obs.observed, 0.0), "sigma": grow(obs.sigma, 1.0),
               "weight": grow(obs.weight, 0.0), "scale": grow(obs.scale, 1.0)}
     dtype = jnp.asarray(obs.observed).dtype
-    return Observation(**{k: jnp.asarray(v, dtype) for k, v in arrays.items()}, exposure=obs.exposure,
-                       robust=obs.robust, robust_scale=obs.robust_scale)
+    names = ("view_dirs", "sun_dirs", "observed", "sigma", "weight", "scale")
+    # every other field (static settings, any further data block) is kept as it is
+    return eqx.tree_at(lambda o: tuple(getattr(o, k) for k in names), obs,
+                       tuple(jnp.asarray(arrays[k], dtype) for k in names))
 
 
 def stack_args(items: list[FitArgs]) -> FitArgs:

@@ -5,7 +5,8 @@ Columns: ``id``, ``kind``, ``time``, ``status``, ``error`` (the one-line problem
 could not be fitted), ``n_warnings``, ``<parameter>`` and ``<parameter>_std`` for every
 parameter (std 0 where fixed) plus ``<parameter>_free``, every derived quantity and its std
 (``angstrom_exponent``, ``angstrom_exponent_440_870``, ``aod_440``, ``aod_550``, ``aod_870``,
-``turbidity``, ``rayleigh_optical_depth_550nm``, ``scattering_aod_440``), ``reduced_chi2``,
+``turbidity``, ``rayleigh_optical_depth_550nm``, ``scattering_aod_440``, ``junge_v_minus_2`` where the
+result has it), ``reduced_chi2``,
 ``n_steps``, ``model_geometry``, ``model_nodes``, ``multiple_scattering``, ``model_choice``
 (the batch's rule in words, empty for a model given), ``wall_time_s`` and, for AERONET items,
 AERONET's own ``aeronet_alpha440_870``, ``aeronet_tau440``, ``aeronet_ssa440``.
@@ -26,12 +27,11 @@ from ._parameters import PARAMETER_ORDER
 __all__ = ["table_row", "error_row", "table_frame", "write_table", "plot_time_series", "DERIVED_COLUMNS"]
 
 DERIVED_COLUMNS = ("angstrom_exponent", "angstrom_exponent_440_870", "aod_440", "aod_550", "aod_870", "turbidity",
-                   "rayleigh_optical_depth_550nm", "scattering_aod_440")
+                   "rayleigh_optical_depth_550nm", "scattering_aod_440", "junge_v_minus_2")
 
 
 def _derived(d: dict) -> dict:
-    flat = {k: d.get(k) for k in ("angstrom_exponent", "angstrom_exponent_440_870", "turbidity",
-                                  "rayleigh_optical_depth_550nm", "scattering_aod_440")}
+    flat = {k: d.get(k) for k in DERIVED_COLUMNS if not k.startswith("aod_")}
     for w, pair in (d.get("aod") or {}).items():
         flat[f"aod_{w}"] = pair
     return flat
