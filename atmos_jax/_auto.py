@@ -170,7 +170,7 @@ def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dty
     """The cheapest multiple-scattering setting of ``ladder`` whose error, with the reference single
     scattering, stays under ``budget`` (rms) and ``MAX_FACTOR * budget`` (max) against the reference total."""
     if ladder == ():  # "off": single scattering judged alone
-        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0), [], single_ref
+        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0, value=0.0), [], single_ref
     bands = tuple(base.band_wavelengths_nm)
     mu_v, cos_t = views[:, 2], np.clip(views @ sun, -1.0, 1.0)
     with jax.enable_x64(True):
@@ -178,23 +178,23 @@ def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dty
                                      params.astype(jnp.float64), base.replace(multiple_scattering=MS_REFERENCE),
                                      bands))
     total = single_ref + ms_ref
-    tried, chosen = [], None
+    tried, chosen, values = [], None, {}
     for name in ladder:
-        if name == "none":
-            value = single_ref
-        else:
-            ms = _diffuse(jnp.asarray(mu_v, dtype), jnp.asarray(cos_t, dtype), jnp.asarray(sun[2], dtype),
-                          params.astype(dtype), base.replace(multiple_scattering=name), bands)
-            value = single_ref + np.asarray(ms, np.float64)
-        emax, erms = _judged_errors(value, total, exposure_free)
+        ms = 0.0
+        if name != "none":
+            ms = np.asarray(_diffuse(jnp.asarray(mu_v, dtype), jnp.asarray(cos_t, dtype), jnp.asarray(sun[2], dtype),
+                                     params.astype(dtype), base.replace(multiple_scattering=name), bands), np.float64)
+        emax, erms = _judged_errors(single_ref + ms, total, exposure_free)
         rec = dict(multiple_scattering=name, error_max=emax, error_rms=erms)
         tried.append(rec)
+        values[name] = ms
         if erms <= budget and emax <= MAX_FACTOR * budget:
             chosen = rec
             break
     if chosen is None:
         chosen = min(tried, key=lambda r: r["error_rms"])
-    return chosen, tried, total
+    # the chosen term's values (in the model's channels) travel with it: the verification reuses them
+    return dict(chosen, value=values[chosen["multiple_scattering"]]), tried, total
 
 
 def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int = 256, safety: float = 0.8,
@@ -277,9 +277,11 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     v_d, s_d, p_d = jnp.asarray(views, dtype), jnp.asarray(sun, dtype), params.astype(dtype)
     tried, failed_geometries = [], set()
 
+    single_values = {}
+
     def evaluate(m):
-        val = np.asarray(_radiance(v_d, s_d, p_d, m), np.float64) + ms_extra
-        emax, erms = _judged_errors(val, total, exposure_free)
+        single_values[m] = np.asarray(_radiance(v_d, s_d, p_d, m), np.float64)
+        emax, erms = _judged_errors(single_values[m] + ms_extra, total, exposure_free)
         rec = dict(model=m, error_max=emax, error_rms=erms, relative_cost=relative_cost(m))
         tried.append(rec)
         return rec
@@ -302,7 +304,14 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         chosen = min(tried, key=lambda r: r["error_max"])
     tried.sort(key=lambda r: r["relative_cost"])
     model = chosen["model"].replace(multiple_scattering=ms_chosen["multiple_scattering"])
-    final = np.asarray(_radiance(v_d, s_d, p_d, model), np.float64)  # the chosen pair, verified as one model
+    # the chosen pair, verified as one model. The model's radiance is the single-scattering quadrature
+    # plus the multiple-scattering term (channels are linear in the spectrum), and that term depends on
+    # the geometry (the beam's air mass) but not on the view nodes: with the geometry the term was judged
+    # in, the sum of the two values already computed IS the model's radiance (no compile); else render it.
+    if model.geometry == single.geometry or model.multiple_scattering == "none":
+        final = single_values[chosen["model"]] + ms_chosen["value"]
+    else:
+        final = np.asarray(_radiance(v_d, s_d, p_d, model), np.float64)
     emax, erms = _judged_errors(final, total, exposure_free)
     ok = erms <= tolerance and emax <= MAX_FACTOR * tolerance
     info = dict(
