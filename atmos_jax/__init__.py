@@ -38,7 +38,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_sky": ("sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
     "_optical": ("chapman_function", "erfcx", "extinction", "optical_length", "optical_length_to_top_quadrature", "optical_length_to_top_spherical", "optical_mass",),
     "_params": ("aerosol_optical_depth", "angstrom_exponent", "check_asymmetry", "G_MAX", "G_MIN", "PARAMETER_NAMES",
-                "Params", "rayleigh_optical_depth", "turbidity",),
+                "Params", "rayleigh_optical_depth", "turbidity", "junge_angstrom_exponent", "standard_pressure_hpa", "pressure_factor",
+                "STANDARD_PRESSURE_HPA", "ALTITUDE_RANGE_M",),
     "_phase": ("cornette_shanks_phase", "henyey_greenstein_phase", "rayleigh_phase", "rayleigh_phase_depolarized",),
     "_render": ("render", "render_directions",),
     "_spectral": ("available_cameras", "band_edges", "band_wavelengths", "COLOR_OUTPUTS", "color_weights", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum", "xyz_to_srgb_matrix",),
@@ -82,7 +83,8 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._sky import sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401
     from ._optical import chapman_function, erfcx, extinction, optical_length, optical_length_to_top_quadrature, optical_length_to_top_spherical, optical_mass  # noqa: F401
     from ._params import (aerosol_optical_depth, angstrom_exponent, check_asymmetry, G_MAX, G_MIN,  # noqa: F401
-                          PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity)
+                          PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity, junge_angstrom_exponent, standard_pressure_hpa,
+                          pressure_factor, STANDARD_PRESSURE_HPA, ALTITUDE_RANGE_M)
     from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized  # noqa: F401
     from ._render import render, render_directions  # noqa: F401
     from ._spectral import available_cameras, band_edges, band_wavelengths, COLOR_OUTPUTS, color_weights, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum, xyz_to_srgb_matrix  # noqa: F401

@@ -14,6 +14,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._coefficients import mie_coefficient, rayleigh_sea_level_coefficient
 from ._constants import DOBSON_UNIT, EARTH_RADIUS_M
+from ._params import pressure_factor
 from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized
 from ._spectral import ozone_cross_section, solar_spectrum
 
@@ -37,13 +38,17 @@ def band_wavelengths_m(model, dtype) -> Float[Array, " B"]:
 
 
 def band_coefficients(params, model, wavelength_m: Float[Array, " B"]):
-    """Sea-level coefficients per band, 1/m: ``(sca_r, sca_m, ext_r, ext_m)``.
+    """Coefficients at the observer per band, 1/m: ``(sca_r, sca_m, ext_r, ext_m)``.
 
-    Rayleigh scattering (eqs. 7-8 with ``model.constants``; molecules do not
-    absorb, so ``ext_r = sca_r``), Mie scattering (eq. 12) and Mie extinction
-    ``sca_m / aerosol_ssa``. ``wavelength_m`` in m.
+    Rayleigh scattering (eqs. 7-8 with ``model.constants``, times ``pressure_hpa / 1013.25``
+    (:func:`~atmos_jax._params.pressure_factor`): the molecular density at an observer above sea
+    level; molecules do not absorb, so ``ext_r = sca_r``), Mie scattering (eq. 12: ``c`` is the
+    aerosol at the observer) and Mie extinction ``sca_m / aerosol_ssa``. ``wavelength_m`` in m.
+    Every radiance path (quadrature, closed form, multiple scattering, sky-view table) takes its
+    columns from here, so the observer's pressure reaches all of them.
     """
     sca_r = rayleigh_sea_level_coefficient(wavelength_m, params.p_n, params.rayleigh_scale_height, model.constants)
+    sca_r = sca_r * pressure_factor(params)
     sca_m = mie_coefficient(wavelength_m, params.c, params.v, params.K)
     ext_m = sca_m / params.aerosol_ssa
     return sca_r, sca_m, sca_r, ext_m
@@ -77,15 +82,16 @@ def ozone_tau(params, model, dtype) -> Float[Array, " B"] | None:
     return sigma * 1e-4 * params.ozone_du * DOBSON_UNIT
 
 
-def ozone_air_mass(mu_sun: Float[ArrayLike, "..."], geometry: str) -> Float[Array, "..."]:
+def ozone_air_mass(mu_sun: Float[ArrayLike, "..."], geometry: str, altitude_m=0.0) -> Float[Array, "..."]:
     """Air mass (dimensionless) of a thin ozone layer at 22 km toward a sun of zenith cosine ``mu_sun``.
 
-    Spherical shell: ``(1 + x) / sqrt(mu_sun^2 + 2 x + x^2)`` with ``x = 22 km / R``;
+    Spherical shell: ``(1 + x) / sqrt(mu_sun^2 + 2 x + x^2)`` with ``x = (22 km - a) / (R + a)``, the
+    layer's height above an observer at altitude ``altitude_m`` = a (m) over the observer's radius;
     plane-parallel: ``1 / mu_sun`` (``mu_sun`` clamped at 1e-4).
     """
     if geometry == "plane-parallel":
         return 1.0 / jnp.maximum(mu_sun, 1e-4)
-    x = OZONE_LAYER_ALTITUDE_M / EARTH_RADIUS_M
+    x = (OZONE_LAYER_ALTITUDE_M - altitude_m) / (EARTH_RADIUS_M + altitude_m)
     return (1.0 + x) / jnp.sqrt(jnp.maximum(mu_sun * mu_sun + 2.0 * x + x * x, 1e-12))
 
 

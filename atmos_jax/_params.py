@@ -35,9 +35,55 @@ __all__ = [
     "check_asymmetry",
     "aerosol_optical_depth",
     "angstrom_exponent",
+    "junge_angstrom_exponent",
     "turbidity",
     "rayleigh_optical_depth",
+    "standard_pressure_hpa",
+    "pressure_factor",
+    "STANDARD_PRESSURE_HPA",
+    "ALTITUDE_RANGE_M",
 ]
+
+#: Sea-level pressure of the standard atmosphere (hPa), the reference of the Rayleigh column.
+STANDARD_PRESSURE_HPA = 1013.25
+#: Supported observer altitudes above sea level (m), inclusive: the Dead Sea shore to high mountains
+#: (the troposphere of :func:`standard_pressure_hpa`).
+ALTITUDE_RANGE_M = (-500.0, 8000.0)
+
+
+def standard_pressure_hpa(altitude_m):
+    """Pressure (hPa) of the U.S. Standard Atmosphere 1976 at ``altitude_m`` (m above sea level).
+
+    Troposphere (lapse rate 6.5 K/km from 288.15 K): ``P = 1013.25 (1 - 2.25577e-5 h)^5.25588``.
+    Works on traced values (the base is floored at 1e-6 so the power is finite).
+
+    Example:
+        >>> round(float(standard_pressure_hpa(1500.0)), 1)
+        845.6
+    """
+    base = jnp.maximum(1.0 - 2.25577e-5 * jnp.asarray(altitude_m), 1e-6)
+    return STANDARD_PRESSURE_HPA * base ** 5.25588
+
+
+def pressure_factor(params: "Params") -> Float[Array, ""]:
+    """Rayleigh column at the observer relative to sea level: ``pressure_hpa / 1013.25`` (dimensionless).
+
+    The Rayleigh optical depth above the observer scales with the surface pressure
+    (Bodhaine et al. 1999, eq. 30: tau ~ P / (m_air g)).
+    """
+    return params.pressure_hpa / STANDARD_PRESSURE_HPA
+
+
+def _check_site(altitude_m, pressure_hpa) -> None:
+    """ValueError for a concrete altitude outside ``ALTITUDE_RANGE_M`` or a pressure outside 100 ... 1100 hPa."""
+    for name, value, (lo, hi), unit in (("altitude_m", altitude_m, ALTITUDE_RANGE_M, "m"),
+                                        ("pressure_hpa", pressure_hpa, (100.0, 1100.0), "hPa")):
+        if value is None or isinstance(value, jax.core.Tracer):
+            continue
+        arr = np.asarray(value, float)
+        if not np.all((arr >= lo) & (arr <= hi)):
+            raise ValueError(f"{name} = {float(arr.ravel()[0]):g} is outside {lo:g} ... {hi:g} {unit}; give the "
+                             "observer's altitude above sea level in m and the surface pressure in hPa")
 
 #: Parameters a fit may free, in canonical order.
 PARAMETER_NAMES = ("c", "v", "K", "p_n", "g")
@@ -97,7 +143,17 @@ class Params(eqx.Module):
         aerosol_scale_height: m (1200).
         aerosol_ssa: aerosol single-scattering albedo (1 = no absorption).
         ground_albedo: Lambertian ground albedo (used by multiple scattering).
-        ozone_du: total ozone column in Dobson units (used when ozone is on).
+        ozone_du: total ozone column in Dobson units (used when ozone is on); the observer sees all of it
+            (the layer sits at 22 km, above any supported altitude).
+        altitude_m: observer (and ground) altitude above sea level, m (0; ``ALTITUDE_RANGE_M``). The
+            density profiles start at the observer: ``c`` (hence the AOD) describes the aerosol ABOVE the
+            observer, the Rayleigh column is scaled by ``pressure_hpa``, the ozone layer sits at
+            22 km above sea level and the direct beam's spherical shell has radius ``R_earth + altitude_m``.
+            Geometry, not a fittable parameter (fits take it fixed, from the data's site).
+        pressure_hpa: surface pressure at the observer, hPa. When not given it is the standard
+            atmosphere's at ``altitude_m`` (:func:`standard_pressure_hpa`; 1013.25 at sea level), at
+            construction and in :meth:`replace` when ``altitude_m`` changes alone. The Rayleigh
+            optical depth is ``pressure_hpa / 1013.25`` times the sea-level one.
 
     Example:
         >>> p = Params.from_turbidity(3.0)
@@ -115,9 +171,16 @@ class Params(eqx.Module):
     aerosol_ssa: Float[Array, ""] = eqx.field(converter=float_array, default=1.0)
     ground_albedo: Float[Array, ""] = eqx.field(converter=float_array, default=0.0)
     ozone_du: Float[Array, ""] = eqx.field(converter=float_array, default=300.0)
+    altitude_m: Float[Array, ""] = eqx.field(converter=float_array, default=0.0)
+    pressure_hpa: Float[Array, ""] = eqx.field(converter=float_array, default=None)
+
+    def __post_init__(self):
+        if self.pressure_hpa is None:  # the standard atmosphere's at the observer's altitude
+            self.pressure_hpa = standard_pressure_hpa(self.altitude_m)
 
     def __check_init__(self):
         check_asymmetry(self.g)
+        _check_site(self.altitude_m, self.pressure_hpa)
 
     @classmethod
     def from_turbidity(cls, turbidity: float, **kwargs) -> "Params":
@@ -137,9 +200,13 @@ class Params(eqx.Module):
         return cls.from_turbidity(turbidity, **kwargs)
 
     def replace(self, **changes) -> "Params":
-        """A copy with the named fields replaced."""
+        """A copy with the named fields replaced (``altitude_m`` alone also resets ``pressure_hpa`` to the
+        standard atmosphere's there; give both to keep a measured pressure)."""
         if "g" in changes:
             check_asymmetry(changes["g"])
+        if "altitude_m" in changes and "pressure_hpa" not in changes:
+            changes = dict(changes, pressure_hpa=standard_pressure_hpa(changes["altitude_m"]))
+        _check_site(changes.get("altitude_m"), changes.get("pressure_hpa"))
         new = self
         for name, value in changes.items():
             new = eqx.tree_at(lambda p, n=name: getattr(p, n), new, float_array(value))
@@ -167,11 +234,28 @@ def aerosol_optical_depth(params: Params, wavelength: Float[ArrayLike, "..."]) -
     return beta * params.aerosol_scale_height / params.aerosol_ssa
 
 
-def angstrom_exponent(params: Params) -> Float[Array, ""]:
-    """Nominal Angstrom exponent ``alpha = v - 2`` of the Junge distribution (dimensionless).
+def angstrom_exponent(params: Params, wavelengths_m=(440e-9, 870e-9)) -> Float[Array, ""]:
+    """Angstrom exponent ``alpha = -ln(tau_1 / tau_2) / ln(lambda_1 / lambda_2)`` of the AODs (dimensionless).
 
-    (K(lambda) adds a small wavelength dependence; the 440/870 nm ratio of
-    :func:`aerosol_optical_depth` gives the photometer-style value.)
+    The photometer definition (AERONET's alpha440-870 by default): from
+    :func:`aerosol_optical_depth` at the two wavelengths (m), so K(lambda) is included. It differs
+    from the Junge law's nominal ``v - 2`` (:func:`junge_angstrom_exponent`) by a few hundredths.
+
+    Example:
+        >>> p = Params(v=3.3)
+        >>> round(float(angstrom_exponent(p)), 3), round(float(junge_angstrom_exponent(p)), 3)
+        (1.243, 1.3)
+    """
+    l1, l2 = wavelengths_m
+    t1, t2 = aerosol_optical_depth(params, l1), aerosol_optical_depth(params, l2)
+    return -jnp.log(t1 / t2) / np.log(l1 / l2)
+
+
+def junge_angstrom_exponent(params: Params) -> Float[Array, ""]:
+    """Nominal Angstrom exponent of the Junge size law, ``v - 2`` (dimensionless).
+
+    Eq. (12)'s ``beta_M ~ lambda^(2 - v)`` without K(lambda); the exponent users compare with
+    photometers is :func:`angstrom_exponent` (alpha 440/870 from the AODs).
     """
     return params.v - 2.0
 
@@ -197,10 +281,16 @@ def turbidity(params: Params) -> Float[Array, ""]:
 def rayleigh_optical_depth(
     params: Params, wavelength: Float[ArrayLike, "..."], constants: RayleighConstants = PHYSICAL
 ) -> Float[Array, "..."]:
-    """Vertical Rayleigh optical depth (dimensionless) for a constant set.
+    """Vertical Rayleigh optical depth above the observer (dimensionless) for a constant set.
 
     ``PHYSICAL`` gives Bodhaine et al. (1999): 0.0969 at 550 nm for p_n = 0.0279
-    (their fit: 0.0971). ``SEED`` gives ``beta_R H_R`` = 0.108 at 550 nm.
+    (their fit: 0.0971) at sea level. ``SEED`` gives ``beta_R H_R`` = 0.108 at 550 nm. Both
+    scale with the surface pressure, :func:`pressure_factor` (``pressure_hpa / 1013.25``).
+
+    Example:
+        >>> p0, p1 = Params(), Params(altitude_m=1449.0)
+        >>> round(float(rayleigh_optical_depth(p1, 550e-9) / rayleigh_optical_depth(p0, 550e-9)), 3)
+        0.84
     """
     h = params.rayleigh_scale_height
-    return rayleigh_sea_level_coefficient(wavelength, params.p_n, h, constants) * h
+    return rayleigh_sea_level_coefficient(wavelength, params.p_n, h, constants) * h * pressure_factor(params)

@@ -94,7 +94,7 @@ def sky_spectral_radiance(
         )
     tau_o3 = ozone_tau(params, model, dtype)
     if tau_o3 is not None:
-        out = out * jnp.exp(-tau_o3 * ozone_air_mass(mu_sun_col, model.geometry))
+        out = out * jnp.exp(-tau_o3 * ozone_air_mass(mu_sun_col, model.geometry, params.altitude_m))
     if model.multiple_scattering != "none":
         out = out + multiple_scattering_radiance(mu_v, cos_t, mu_sun, params, model, wavelength_m)
     return out.reshape(batch + (wavelength_m.shape[0],))
@@ -204,7 +204,7 @@ def transmittance(
     wavelength_m = band_wavelengths_m(model, dtype)
     _, _, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
     mu_sun = jnp.asarray(sun_dir[2], dtype)
-    R = EARTH_RADIUS_M
+    R = EARTH_RADIUS_M + params.altitude_m  # the observer's radius: profiles start at the observer
     hr, hm = params.rayleigh_scale_height, params.aerosol_scale_height
     if model.geometry == "plane-parallel":
         lr = optical_length_to_top_plane_parallel(0.0, mu_sun, hr)
@@ -218,7 +218,7 @@ def transmittance(
     tau = ext_r * lr + ext_m * lm
     tau_o3 = ozone_tau(params, model, dtype)
     if tau_o3 is not None:
-        tau = tau + tau_o3 * ozone_air_mass(mu_sun, model.geometry)
+        tau = tau + tau_o3 * ozone_air_mass(mu_sun, model.geometry, params.altitude_m)
     t = jnp.exp(-jnp.minimum(tau, 80.0))
     weights = model.channel_weights()
     if weights is None:

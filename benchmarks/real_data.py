@@ -10,9 +10,10 @@ Parts:
 * ``ablation``: 2017-09-05T05:46:19Z with the old defaults (single scattering, 5 deg sun cone, no robust
   loss, all 6 channels) and each change of the new defaults in turn (plus ``sos`` vs ``sos-fast``).
 * ``aeronet``: every Haifa almucantar sequence of 2017-04, 2017-05 and 2017-09 with an AERONET V2
-  inversion, fitted with ``fit_aeronet``'s defaults; ours alpha(440-870) and AOD(440) vs AERONET's
-  alpha440-870 and tau440. Our sky-only AOD is really a *scattering* optical depth (the model's
-  ``aerosol_ssa`` is 1 and sky radiance scales with ssa x tau), so AERONET's ssa440 x tau440 is listed too.
+  inversion, fitted with ``fit_aeronet``'s defaults (observer at the header's 230 m; the direct-sun
+  AODs of every Haifa ``.lev15`` file, matched within 10 min, fitted with the radiances, ssa then free);
+  ours alpha(440-870), AOD(440) and ssa vs AERONET's alpha440-870, tau440 and ssa440. Targets (issue 14):
+  median |d alpha| <= 0.2, median |d tau440| <= 0.03, median |d ssa440| <= 0.05 where direct-sun data exist.
 * ``ssa``: the 2017-05 and 2017-09 sequences with an inversion, ``fit_aeronet`` defaults with the aerosol
   single-scattering albedo fixed at 1 (the default), fixed at 0.9, free, and fixed at AERONET's own
   ssa440 (``ssa="aeronet"``: AERONET's product used as an input, a comparison mode). Our AOD440 is the
@@ -56,17 +57,20 @@ def _row(res, wall):
            "cost": res.cost, "reduced_chi2": d.reduced_chi2, "n_values": res.observation["n_values"],
            "alpha": ours["alpha440_870"]["value"], "alpha_std": ours["alpha440_870"]["std"],
            "aod440": ours["aod440"]["value"], "aod440_std": ours["aod440"]["std"],
-           "g": d.values.get("g"), "v": d.values.get("v"), "at_bound": list(res.args.free.at_bound(res.theta)),
-           "ssa": res.estimates.get("ssa"), "ssa_std": d.std.get("ssa", 0.0),
+           "g": d.values.get("g"), "v": d.values.get("v"), "at_bound": list(res.fit_args.free.at_bound(res.theta)),
+           "ssa": res.estimates.get("aerosol_ssa"), "ssa_std": d.std.get("aerosol_ssa", 0.0),
            "scat_aod440": d.derived["scattering_aod_440"][0],
            "model": res.model.get("multiple_scattering") if isinstance(res.model, dict) else None}
+    row["direct_sun"] = res.observation.get("direct_sun") is not None
+    row["ssa440"] = ours.get("ssa440", {}).get("value")
     if ref["available"]:
-        ssa440 = ref["ssa"].get(441)
+        ssa440 = ref.get("ssa440", ref["ssa"].get(441))
         row.update(aeronet_alpha=ref["alpha440_870"], aeronet_tau440=ref["tau440"], aeronet_ssa440=ssa440,
                    aeronet_scat_tau440=None if ssa440 is None else ssa440 * ref["tau440"],
                    aeronet_sky_error_pct=ref["sky_error_pct"])
         row["d_alpha"] = row["alpha"] - row["aeronet_alpha"]
         row["d_aod440"] = row["aod440"] - row["aeronet_tau440"]
+        row["d_ssa440"] = None if row["ssa440"] is None or ssa440 is None else row["ssa440"] - ssa440
         row["ok_alpha"] = abs(row["d_alpha"]) <= ALPHA_TOL
         row["ok_aod440"] = abs(row["d_aod440"]) <= AOD_TOL
         if row["aeronet_scat_tau440"] is not None:
@@ -110,19 +114,24 @@ def ablation(quick: bool) -> list:
     return out
 
 
-def aeronet_all() -> list:
-    from fitting import load_aeronet_sequences
+def direct_sun_files() -> list:
+    """Every Haifa direct-sun file (the April days lie in ``phase_functions/``, not beside their ``.alm``)."""
+    return sorted(AERONET.glob("*/*.lev15")) + sorted((AERONET.parent / "phase_functions").glob("*.lev15"))
 
+
+def aeronet_all(limit: int | None = None) -> list:
+    from fitting import find_direct_sun, load_aeronet_sequences
+
+    direct = find_direct_sun(direct_sun_files())
     rows = []
-    for f in FILES:
-        for q in load_aeronet_sequences(AERONET / f):
-            if q.inversion is None:
-                continue
-            r = _fit(q)
-            r["file"] = f
-            rows.append(r)
-            print(f"  {r['start']}: alpha {r['alpha']:.3f} vs {r['aeronet_alpha']:.3f}, aod440 {r['aod440']:.3f} "
-                  f"vs {r['aeronet_tau440']:.3f} (ssa*tau {r['aeronet_scat_tau440']:.3f}) {r['wall_s']} s", flush=True)
+    seqs = [(f, q) for f in FILES for q in load_aeronet_sequences(AERONET / f) if q.inversion is not None]
+    for f, q in seqs[:limit]:
+        r = _fit(q, direct=direct)
+        r["file"] = f
+        rows.append(r)
+        print(f"  {r['start']}: alpha {r['alpha']:.3f} vs {r['aeronet_alpha']:.3f}, aod440 {r['aod440']:.3f} "
+              f"vs {r['aeronet_tau440']:.3f}, ssa {_f(r['ssa440'])} vs {_f(r['aeronet_ssa440'])} "
+              f"(direct {r['direct_sun']}) {r['status'][:9]} {r['wall_s']} s", flush=True)
     return rows
 
 
@@ -184,7 +193,7 @@ def kider() -> list:
              "cost": res.cost, "reduced_chi2": d.reduced_chi2,
              "alpha": d.derived["angstrom_exponent_440_870"][0], "alpha_std": d.derived["angstrom_exponent_440_870"][1],
              "aod440": d.derived["aod_440"][0], "aod440_std": d.derived["aod_440"][1],
-             "g": d.values.get("g"), "v": d.values.get("v"), "at_bound": list(res.args.free.at_bound(res.theta))}
+             "g": d.values.get("g"), "v": d.values.get("v"), "at_bound": list(res.fit_args.free.at_bound(res.theta))}
         print(f"  kider {name}: alpha {r['alpha']:.3f} aod440 {r['aod440']:.3f} v {r['v']:.3f} {r['status']}",
               flush=True)
         out.append(r)
@@ -212,18 +221,25 @@ def markdown(res: dict) -> str:
     rows = res.get("aeronet") or []
     if rows:
         L += ["## AERONET Haifa sequences with a V2 inversion (fit_aeronet defaults)", "",
-              "ours AOD440 is a sky-only (scattering) optical depth; `ssa·tau` = AERONET ssa440 × tau440.", "",
-              "| start (UTC) | status | ours alpha | AERONET alpha | Δalpha | ours AOD440 | AERONET tau440 | "
-              "ssa·tau | ΔAOD | g | sky err % |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "Observer at 230 m (header elev=); direct-sun AOD (Haifa .lev15, nearest within 10 min, sigma 0.01) "
+              "fitted with the radiances where one matched, ssa then free; ours AOD440 is the extinction AOD; "
+              "`ssa·tau` = AERONET ssa440 × tau440.", "",
+              "| start (UTC) | status | direct | ours alpha | AERONET alpha | Δalpha | ours AOD440 | AERONET tau440 | "
+              "ΔAOD | ours ssa | AERONET ssa440 | g | red. chi2 |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            L.append(f"| {r['start'][:19]} | {r['status'][:9]} | {_f(r['alpha'])} ± {_f(r['alpha_std'])} | "
+            L.append(f"| {r['start'][:19]} | {r['status'][:9]} | {'yes' if r.get('direct_sun') else 'no'} | "
+                     f"{_f(r['alpha'])} ± {_f(r['alpha_std'])} | "
                      f"{_f(r['aeronet_alpha'])} | {_f(r['d_alpha'], '+.2f')} | {_f(r['aod440'])} ± "
-                     f"{_f(r['aod440_std'])} | {_f(r['aeronet_tau440'])} | {_f(r['aeronet_scat_tau440'])} | "
-                     f"{_f(r['d_aod440'], '+.3f')} | {_f(r['g'], '.2f')} | {_f(r['aeronet_sky_error_pct'], '.1f')} |")
-        L += ["", "| group | n | alpha within 0.3 | AOD440 within 0.05 | vs ssa·tau within 0.05 | "
-              "median Δalpha | median ΔAOD |", "|---|---|---|---|---|---|---|"]
+                     f"{_f(r['aod440_std'])} | {_f(r['aeronet_tau440'])} | "
+                     f"{_f(r['d_aod440'], '+.3f')} | {_f(r.get('ssa440'))} | {_f(r.get('aeronet_ssa440'))} | "
+                     f"{_f(r['g'], '.2f')} | {_f(r['reduced_chi2'], '.1f')} |")
+        L += ["", "| group | n | converged | direct-sun | median abs Δalpha (target 0.2) | median abs ΔAOD440 "
+              "(target 0.03) | median abs Δssa440, direct-sun (target 0.05) | median Δalpha | median ΔAOD |",
+              "|---|---|---|---|---|---|---|---|---|"]
         for name, sel in res["summary"].items():
-            L.append(f"| {name} | {sel['n']} | {sel['ok_alpha']} | {sel['ok_aod440']} | {sel['ok_scat_aod440']} | "
+            L.append(f"| {name} | {sel['n']} | {sel.get('n_converged', '-')} | {sel.get('n_direct', '-')} | "
+                     f"{_f(sel.get('median_abs_d_alpha'))} | {_f(sel.get('median_abs_d_aod440'))} | "
+                     f"{_f(sel.get('median_abs_d_ssa440'))} | "
                      f"{_f(sel['median_d_alpha'], '+.2f')} | {_f(sel['median_d_aod440'], '+.3f')} |")
         L.append("")
     if res.get("ssa"):
@@ -266,14 +282,25 @@ def summarise(rows: list) -> dict:
                      "ok_aod440": sum(r["ok_aod440"] for r in sel),
                      "ok_scat_aod440": sum(r.get("ok_scat_aod440", False) for r in sel),
                      "median_d_alpha": float(np.median([r["d_alpha"] for r in sel])),
-                     "median_d_aod440": float(np.median([r["d_aod440"] for r in sel]))}
+                     "median_d_aod440": float(np.median([r["d_aod440"] for r in sel])),
+                     "median_abs_d_alpha": float(np.median([abs(r["d_alpha"]) for r in sel])),
+                     "median_abs_d_aod440": float(np.median([abs(r["d_aod440"]) for r in sel])),
+                     "n_direct": sum(bool(r.get("direct_sun")) for r in sel),
+                     "median_abs_d_ssa440": _median_abs([r.get("d_ssa440") for r in sel if r.get("direct_sun")]),
+                     "n_converged": sum(r["status"].startswith("converged") for r in sel)}
     return out
+
+
+def _median_abs(values) -> float | None:
+    vals = [abs(v) for v in values if v is not None]
+    return float(np.median(vals)) if vals else None
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the ablation sequence and Kider")
     ap.add_argument("--skip", default="", help="comma-separated parts to skip: ablation,aeronet,ssa,kider")
+    ap.add_argument("--limit", type=int, default=None, help="fit only the first N AERONET sequences (a quick check)")
     a = ap.parse_args(argv)
     skip = {s.strip() for s in a.skip.split(",") if s.strip()}
     if not AERONET.is_dir():
@@ -281,13 +308,14 @@ def main(argv=None) -> int:
         return 2
     t0 = time.perf_counter()
     res = {"command": "python -m benchmarks.real_data" + (" --quick" if a.quick else "")
-           + (f" --skip {a.skip}" if skip else ""), "date": time.strftime("%Y-%m-%d %H:%M")}
+           + (f" --skip {a.skip}" if skip else "") + (f" --limit {a.limit}" if a.limit else ""),
+           "date": time.strftime("%Y-%m-%d %H:%M")}
     if "ablation" not in skip:
         print("ablation ...", flush=True)
         res["ablation"] = ablation(a.quick)
     if not a.quick and "aeronet" not in skip:
         print("AERONET sequences ...", flush=True)
-        res["aeronet"] = aeronet_all()
+        res["aeronet"] = aeronet_all(a.limit)
         res["summary"] = summarise(res["aeronet"])
     if not a.quick and "ssa" not in skip:
         print("ssa variants ...", flush=True)

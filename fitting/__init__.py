@@ -31,11 +31,12 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_render_sidecar": ("read_render_sidecar", "sidecar_path"),
     "_fit_spectra": ("fit_spectra",),
     "_io_aeronet": ("find_sequence", "load_aeronet_sequences"),
+    "_io_direct_sun": ("DirectSunAOD", "find_direct_sun", "read_direct_sun"),
     "_io_image": ("image_shape", "read_image", "read_mask", "validate_image"),
     "_io_kider": ("DEFAULT_WAVELENGTHS_NM", "kider_to_csv", "read_kider_scan"),
     "_io_spectra": ("read_direct_beam_csv", "read_sky_spectra_csv"),
     "_model_choice": ("auto_model", "model_from_name"),
-    "_observation": ("NoiseModel", "Observation"),
+    "_observation": ("NoiseModel", "Observation", "with_direct_aod"),
     "_parameters": ("BOUNDS", "FreeParameters", "PARAMETER_ORDER", "aod_per_unit_c", "parse_free"),
     "_plots": ("plot_corner", "plot_image_panels", "plot_observed_vs_fitted", "plot_traces"),
     "_radiance_units": ("fractional_day_of_year",),
@@ -75,11 +76,12 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._fit_image import ImageInputs, fit_image, load_image_inputs  # noqa: F401
     from ._fit_spectra import fit_spectra  # noqa: F401
     from ._io_aeronet import find_sequence, load_aeronet_sequences  # noqa: F401
+    from ._io_direct_sun import DirectSunAOD, find_direct_sun, read_direct_sun  # noqa: F401
     from ._io_image import image_shape, read_image, read_mask, validate_image  # noqa: F401
     from ._io_kider import DEFAULT_WAVELENGTHS_NM, kider_to_csv, read_kider_scan  # noqa: F401
     from ._io_spectra import read_direct_beam_csv, read_sky_spectra_csv  # noqa: F401
     from ._model_choice import auto_model, model_from_name  # noqa: F401
-    from ._observation import NoiseModel, Observation  # noqa: F401
+    from ._observation import NoiseModel, Observation, with_direct_aod  # noqa: F401
     from ._parameters import BOUNDS, PARAMETER_ORDER, FreeParameters, aod_per_unit_c, parse_free  # noqa: F401
     from ._plots import plot_corner, plot_image_panels, plot_observed_vs_fitted, plot_traces  # noqa: F401
     from ._radiance_units import fractional_day_of_year  # noqa: F401

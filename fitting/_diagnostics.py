@@ -9,9 +9,10 @@ Profiling the exposure in closed form makes J the variable-projection
 Jacobian, whose ``(J^T J)^-1`` equals the marginal block of the joint
 (parameters + exposure) Gauss-Newton covariance.
 
-Derived quantities (delta method through ``jax.jacfwd``): Angstrom exponent
-``v - 2``, the photometer-style 440/870 nm Angstrom exponent, AOD at 440, 550
-and 870 nm, Preetham turbidity and the Rayleigh optical depth at 550 nm. The
+Derived quantities (delta method through ``jax.jacfwd``): the Angstrom exponent
+alpha(440/870) of the fitted AODs (``angstrom_exponent``, AERONET's definition; also under its
+older name ``angstrom_exponent_440_870``), the Junge law's nominal ``v - 2`` under its own name
+``junge_v_minus_2``, AOD at 440, 550 and 870 nm, Preetham turbidity and the Rayleigh optical depth at 550 nm. The
 AODs are *extinction* optical depths (``atmos_jax.aerosol_optical_depth``,
 scattering / ssa: what a sun photometer measures); ``scattering_aod_440`` =
 ssa x AOD(440) is what sky radiance alone constrains best. With ssa fixed at 1
@@ -32,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._least_squares import FitArgs, predicted_radiance, profiled_exposure, robust_transform
+from ._least_squares import FitArgs, aod_residuals, predicted_radiance, profiled_exposure, robust_transform
 from ._parameters import C_UNIT, coordinate_name
 
 __all__ = ["Diagnostics", "diagnose", "linearize", "derived_quantities", "AOD_WAVELENGTHS_NM", "DERIVED_NAMES",
@@ -40,7 +41,7 @@ __all__ = ["Diagnostics", "diagnose", "linearize", "derived_quantities", "AOD_WA
 
 AOD_WAVELENGTHS_NM = (440, 550, 870)
 DERIVED_NAMES = ("angstrom_exponent", "angstrom_exponent_440_870", "aod_440", "aod_550", "aod_870",
-                 "turbidity", "rayleigh_optical_depth_550nm", "scattering_aod_440")
+                 "turbidity", "rayleigh_optical_depth_550nm", "scattering_aod_440", "junge_v_minus_2")
 CONDITION_LIMIT = 1e6
 CORRELATION_LIMIT = 0.95
 
@@ -94,9 +95,9 @@ def derived_quantities(values: dict, base_params=None) -> jnp.ndarray:
 
     p = (base_params or atmos_jax.Params()).replace(**values)
     aod = [atmos_jax.aerosol_optical_depth(p, w * 1e-9) for w in AOD_WAVELENGTHS_NM]  # extinction (1/ssa)
-    alpha_photometer = jnp.log(aod[0] / aod[2]) / jnp.log(870.0 / 440.0)
-    return jnp.stack([atmos_jax.angstrom_exponent(p), alpha_photometer, *aod, atmos_jax.turbidity(p),
-                      atmos_jax.rayleigh_optical_depth(p, 550e-9), aod[0] * p.aerosol_ssa])
+    alpha = atmos_jax.angstrom_exponent(p)  # alpha(440/870) of these AODs
+    return jnp.stack([alpha, alpha, *aod, atmos_jax.turbidity(p), atmos_jax.rayleigh_optical_depth(p, 550e-9),
+                      aod[0] * p.aerosol_ssa, atmos_jax.junge_angstrom_exponent(p)])
 
 
 def _correlation(cov: np.ndarray) -> np.ndarray:
@@ -151,7 +152,17 @@ def _residual_jacobians(theta, args: FitArgs):
         slope = np.asarray(_robust_slope(jnp.asarray(r), obs.robust, obs.robust_scale))
         jac = jac * slope[:, None]
         joint = None if joint is None else joint * slope[:, None]
+    if obs.aod is not None:  # the direct-sun block: rows (tau_model - tau_measured) / sigma, no robust transform
+        r_aod, j_aod = _aod_block(theta, args)
+        r = np.concatenate([r, np.asarray(r_aod)])
+        jac = np.concatenate([jac, np.asarray(j_aod)], axis=0)
+        if joint is not None:  # the exposure column: the AOD does not depend on it
+            joint = np.concatenate([joint, np.concatenate([np.asarray(j_aod), np.zeros((j_aod.shape[0], 1))], 1)])
     return r, jac, joint, e.copy(), e[None, :] * m
+
+
+#: the direct-sun AOD block and its Jacobian w.r.t. theta: (K,), (K, n)
+_aod_block = eqx.filter_jit(lambda theta, args: (aod_residuals(theta, args), jax.jacfwd(aod_residuals)(theta, args)))
 
 
 def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = False,
@@ -169,7 +180,7 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     sig = 1.0 / (1.0 + np.exp(-np.asarray(theta)))
     du_dtheta = (np.asarray(free.upper) - np.asarray(free.lower)) * sig * (1.0 - sig)
     j_u = j_theta / np.where(du_dtheta > 0, du_dtheta, 1e-300)[None, :]
-    m = int(np.asarray(args.obs.weight).sum())
+    m = int(np.asarray(args.obs.weight).sum()) + (0 if args.obs.aod is None else int(args.obs.aod.shape[0]))
     n_exposure = {"fixed": 0, "global": 1}.get(args.obs.exposure, args.obs.observed.shape[1])
     dof = max(m - n - n_exposure, 1)
     chi2_red = 2.0 * float(cost) / dof
@@ -207,11 +218,11 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     if "p_n" in names and args.obs.exposure != "fixed":
         warnings.append("p_n is free but the photo is uncalibrated: p_n scales the Rayleigh brightness, which "
                         "the fitted exposure absorbs, so p_n is (nearly) degenerate with the exposure")
-    if "aerosol_ssa" in names and args.obs.exposure != "fixed":
+    if "aerosol_ssa" in names and args.obs.exposure != "fixed" and args.obs.aod is None:
         warnings.append("ssa is free but the data are uncalibrated: absorption dims the whole sky, which the "
                         "fitted exposure absorbs, so ssa is (nearly) degenerate with the exposure; fix ssa "
                         "(--ssa VALUE) unless the data are absolute")
-    if "aerosol_ssa" in names and "c" in names:
+    if "aerosol_ssa" in names and "c" in names and args.obs.aod is None:
         i, k = names.index("c"), names.index("aerosol_ssa")
         warnings.append(f"ssa and the AOD are both free: sky radiance constrains mainly ssa x AOD, so they are "
                         f"weakly separated (correlation of log AOD(550) and ssa {corr_u[i, k]:+.3f}; extinction "

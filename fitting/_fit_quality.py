@@ -63,7 +63,7 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["FitQuality", "assess_fit", "residual_structure", "bin_table", "SCATTERING_BINS_DEG",
+__all__ = ["FitQuality", "assess_fit", "stopped_at_step_limit", "residual_structure", "bin_table", "SCATTERING_BINS_DEG",
            "ZENITH_BINS_DEG", "AZIMUTH_BINS_DEG", "Z_LIMIT", "REL_LIMIT", "MIN_BIN", "CHI2_LIMIT",
            "MOVE_LIMIT", "LIKELY_CAUSES"]
 
@@ -321,6 +321,17 @@ def _causes(pattern: str | None) -> str:
         return f"most likely {LIKELY_CAUSES[order[0]]}; else {', '.join(CAUSE_WORDS[k] for k in order[1:])}"
     return ("likely causes: " + ", ".join(LIKELY_CAUSES[k] for k in order[:-1]) + ", or "
             + LIKELY_CAUSES[order[-1]])
+
+
+def stopped_at_step_limit(result) -> bool:
+    """Whether a fit's solver stopped on its step budget (``optx.RESULTS.max_steps_reached``) rather than on
+    its tolerances. Such a fit already warns ("the solver did not converge (failed: the maximum number of
+    solver steps was reached)"); the fronts may restart it from where it stopped (``fit_aeronet`` does, once).
+    ``result``: a ``FitResult`` (its ``solver_result``) or an ``optx.RESULTS`` member."""
+    import optimistix as optx
+
+    member = getattr(result, "solver_result", result)
+    return member is not None and bool(member == optx.RESULTS.max_steps_reached)
 
 
 def assess_fit(args, theta, diag, *, theta0, sigma_source: str = "", starts=None, channels=()) -> FitQuality:

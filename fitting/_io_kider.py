@@ -38,9 +38,13 @@ from ._errors import InputError
 from ._io_spectra import SkySpectra, write_sky_spectra_csv
 from ._solar_position import solar_position
 
-__all__ = ["KiderScan", "read_kider_scan", "kider_to_csv", "KIDER_SITE", "DEFAULT_WAVELENGTHS_NM"]
+__all__ = ["KiderScan", "read_kider_scan", "kider_to_csv", "KIDER_SITE", "KIDER_ALTITUDE_M", "DEFAULT_WAVELENGTHS_NM"]
 
 KIDER_SITE = {"latitude_deg": 42.443449, "longitude_deg": -76.481962}  # Rhodes Hall roof (README)
+#: Observer altitude of the Kider scans (m above sea level): the sources (README, file names, clear-sky-models)
+#: give none; Cornell's campus in Ithaca lies at about 250 m (Rhodes Hall's roof a few tens of m above it), so
+#: 250 m is an estimate, good to ~30 m (0.4 % of the Rayleigh column)
+KIDER_ALTITUDE_M = 250.0
 DEFAULT_WAVELENGTHS_NM = tuple(range(400, 701, 20))
 _NAME = re.compile(r"^(\d{4}-\d{2}-\d{2})___(\d{2})\.(\d{2})\.(\d{2})_-_(\d+)____([-\d.]+)___([-\d.]+)\.asd\.rad\.txt$")
 
@@ -217,12 +221,14 @@ def kider_to_csv(folder, out_dir, name: str | None = None, **kw) -> tuple[pathli
     scene = {
         "sun": {"time": scan.time_utc.strftime("%Y-%m-%dT%H:%M:%SZ"), "latitude_deg": scan.latitude_deg,
                 "longitude_deg": scan.longitude_deg},
+        "observer": {"altitude_m": KIDER_ALTITUDE_M,
+                     "_note": "estimated: the source gives no altitude (Cornell campus, Ithaca NY, ~250 m)"},
         "radiance_units": "W m-2 sr-1 nm-1",
         "_data": csv_path.name,
         "_note": (f"Kider et al. 2014 scan {scan.name} (local EDT, UTC{scan.utc_offset_hours:+g} h); "
                   f"sun at the scan start: zenith {scan.sun_zenith_deg:.2f}, azimuth {scan.sun_azimuth_deg:.2f} "
                   "deg (geometric); the scan lasts ~5 min and the measured sun azimuth is known to be offset; "
-                  "site altitude not given by the source. Azimuths converted to clockwise from north; "
+                  f"site altitude not given by the source ({KIDER_ALTITUDE_M:g} m assumed). Azimuths converted to clockwise from north; "
                   f"{'sample 0 kept' if kw.get('keep_sample0') else 'sample 0 (known bad) dropped'}."),
     }
     scene_path = out / f"{name}.json"

@@ -44,7 +44,11 @@ from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonic
 
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
            "result_message", "LSQSolution", "make_args", "params_from_theta", "whitened_residuals",
-           "robust_transform"]
+           "robust_transform", "aod_residuals", "SITE_NAMES"]
+
+#: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
+#: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
+SITE_NAMES = ("altitude_m", "pressure_hpa")
 
 SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
 #: Rows per chunk of the forward model inside residuals.
@@ -59,6 +63,7 @@ class FitArgs(eqx.Module):
         fixed: (7,) values of ``PARAMETER_ORDER`` (c, v, K, p_n, g, aerosol_ssa, ground_albedo) used where not free
             (c physical).
         suns: (U, 3) the distinct sun directions of the rows; sun_index: (N,) which one each row has.
+        site: (2,) the observer's ``SITE_NAMES``: altitude above sea level (m) and surface pressure (hPa).
         free: :class:`~fitting._parameters.FreeParameters` (static).
         model: ``atmos_jax.Model`` (static).
     """
@@ -67,27 +72,43 @@ class FitArgs(eqx.Module):
     fixed: Float[Array, "7"]
     suns: Float[Array, "U 3"]
     sun_index: Int[Array, " N"]
+    site: Float[Array, "2"]
     free: FreeParameters = eqx.field(static=True)
     model: object = eqx.field(static=True)  # atmos_jax.Model
 
     def fixed_dict(self) -> dict:
-        """{name: fixed value} of ``PARAMETER_ORDER`` (traced arrays inside jit)."""
-        return {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
+        """{name: fixed value} of ``PARAMETER_ORDER`` and the site's ``SITE_NAMES`` (traced arrays inside jit)."""
+        out = {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
+        out.update({n: self.site[i] for i, n in enumerate(SITE_NAMES)})
+        return out
 
 
 def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> FitArgs:
     """Build :class:`FitArgs` (``fixed``: {name: value}, c physical; missing names take ``DEFAULT_FIXED``).
 
+    ``fixed`` may also give the observer's site, ``altitude_m`` (m above sea level, default 0) and
+    ``pressure_hpa`` (default: the standard atmosphere's at that altitude, ``atmos_jax.standard_pressure_hpa``).
+
     The model's view nodes are frozen under differentiation
     (``Model.differentiate_nodes=False``): the same residuals, Jacobians about
     6x cheaper and within the quadrature error of the exact ones.
     """
+    import atmos_jax
+
     model = model.replace(differentiate_nodes=False)
     fixed = canonical_values(fixed)
     vec = jnp.asarray([float(fixed.get(n, DEFAULT_FIXED[n])) for n in PARAMETER_ORDER], jnp.result_type(float))
+    altitude = float(fixed.get("altitude_m", 0.0))
+    pressure = fixed.get("pressure_hpa")
+    pressure = float(atmos_jax.standard_pressure_hpa(altitude) if pressure is None else pressure)
+    try:
+        atmos_jax.Params(altitude_m=altitude, pressure_hpa=pressure)  # a site out of range
+    except ValueError as e:
+        raise InputError(str(e).partition("; ")[0], "give the observer's altitude (m above sea level) and "
+                         "surface pressure (hPa) of the site") from None
     suns, index = np.unique(np.asarray(obs.sun_dirs), axis=0, return_inverse=True)
     return FitArgs(obs=obs, fixed=vec, suns=jnp.asarray(suns, vec.dtype), sun_index=jnp.asarray(index.reshape(-1)),
-                   free=free, model=model)
+                   site=jnp.asarray([altitude, pressure], vec.dtype), free=free, model=model)
 
 
 def params_from_theta(theta: Float[Array, " n"], args: FitArgs):
@@ -167,10 +188,30 @@ def whitened_residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array,
     return r.reshape(-1)
 
 
+def aod_residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " K"]:
+    """The direct-sun block ``(tau_model(lambda_k) - tau_measured_k) / sigma_k`` (K,), or (0,) without one.
+
+    ``tau_model`` is ``atmos_jax.aerosol_optical_depth`` (the extinction AOD above the observer, scattering
+    / ssa) at the observation's ``aod_wavelength_m``; measured AOD and sigma from
+    ``Observation.aod`` / ``aod_sigma`` (:func:`fitting._observation.with_direct_aod`).
+    """
+    import atmos_jax
+
+    obs = args.obs
+    if obs.aod is None:
+        return jnp.zeros((0,), theta.dtype)
+    tau = atmos_jax.aerosol_optical_depth(params_from_theta(theta, args), obs.aod_wavelength_m)
+    return (tau - obs.aod) / obs.aod_sigma
+
+
 def residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
-    """The solver's residual vector: whitened residuals through the robust transform (module level)."""
-    r = whitened_residuals(theta, args)
-    return robust_transform(r, args.obs.robust, args.obs.robust_scale)
+    """The solver's residual vector (module level): the whitened sky residuals through the robust
+    transform, then the direct-sun AOD block :func:`aod_residuals` (Gaussian, no robust transform)
+    when the observation carries one."""
+    r = robust_transform(whitened_residuals(theta, args), args.obs.robust, args.obs.robust_scale)
+    if args.obs.aod is None:
+        return r
+    return jnp.concatenate([r, aod_residuals(theta, args)])
 
 
 def _half_sum_of_squares(theta, args):

@@ -40,7 +40,11 @@ from jaxtyping import Array, Float
 from ._errors import InputError
 
 __all__ = ["Observation", "ObservationInfo", "NoiseModel", "EXPOSURE_MODES",
-           "ROBUST_LOSSES", "image_observation", "spectra_observation", "pad_rows", "check_observation"]
+           "ROBUST_LOSSES", "image_observation", "spectra_observation", "pad_rows", "check_observation",
+           "with_direct_aod", "DIRECT_AOD_SIGMA"]
+
+#: default 1-sigma of a direct-sun AOD (AERONET's stated uncertainty, 0.01-0.02 in the visible; Holben et al. 1998)
+DIRECT_AOD_SIGMA = 0.01
 
 EXPOSURE_MODES = ("fixed", "global", "per-channel")
 ROBUST_LOSSES = ("none", "huber", "cauchy")
@@ -58,6 +62,9 @@ class Observation(eqx.Module):
         sigma: (N, C) 1-sigma noise in data units (1 where unused).
         weight: (N, C) 1 for used entries, 0 otherwise.
         scale: (N, C) model (1/sr per unit TOA irradiance) -> data units.
+        aod_wavelength_m, aod, aod_sigma: (K,) direct-sun aerosol optical depths measured with the
+            sky data (wavelengths in m, AOD, its 1-sigma), or None (no direct-sun block; see
+            :func:`with_direct_aod`).
         exposure: ``"fixed"``, ``"global"`` or ``"per-channel"`` (static).
         robust: ``"none"``, ``"huber"`` or ``"cauchy"`` (static).
         robust_scale: residual (in sigmas) where the robust loss turns over (static).
@@ -69,6 +76,9 @@ class Observation(eqx.Module):
     sigma: Float[Array, "N C"]
     weight: Float[Array, "N C"]
     scale: Float[Array, "N C"]
+    aod_wavelength_m: Float[Array, " K"] | None = None
+    aod: Float[Array, " K"] | None = None
+    aod_sigma: Float[Array, " K"] | None = None
     exposure: str = eqx.field(static=True, default="global")
     robust: str = eqx.field(static=True, default="none")
     robust_scale: float = eqx.field(static=True, default=3.0)
@@ -171,6 +181,31 @@ def check_observation(obs: Observation, n_free: int, what: str = "data") -> None
         raise InputError(f"{negative} of {n} usable {what} values are negative beyond 3 sigma (lowest {y.min():.4g}); "
                          "radiance cannot be negative", "check the sign, the units and the black level (dark "
                          "frame) of the data")
+
+
+def with_direct_aod(obs: Observation, wavelength_nm, aod, sigma=DIRECT_AOD_SIGMA) -> Observation:
+    """``obs`` with a direct-sun AOD block: the fit adds ``(tau_model - aod) / sigma`` per wavelength.
+
+    ``wavelength_nm``, ``aod`` (K,) the measured extinction optical depths (e.g. AERONET's
+    ``AOD_440nm``), ``sigma`` a number or (K,) (default 0.01). Non-finite entries are dropped; none
+    left returns ``obs`` unchanged.
+
+    Raises:
+        InputError: a negative AOD or a non-positive sigma.
+    """
+    wl = np.atleast_1d(np.asarray(wavelength_nm, float))
+    tau = np.atleast_1d(np.asarray(aod, float))
+    sg = np.broadcast_to(np.asarray(sigma, float), tau.shape)
+    keep = np.isfinite(wl) & np.isfinite(tau) & np.isfinite(sg)
+    if not keep.any():
+        return obs
+    wl, tau, sg = wl[keep], tau[keep], sg[keep]
+    if np.any(tau < 0) or np.any(sg <= 0):
+        raise InputError(f"direct-sun AOD {tau.min():g} or sigma {sg.min():g} is not positive",
+                         "give the measured aerosol optical depths (>= 0) and their uncertainty (> 0)")
+    f = jnp.result_type(float)
+    return dataclasses.replace(obs, aod_wavelength_m=jnp.asarray(wl * 1e-9, f), aod=jnp.asarray(tau, f),
+                               aod_sigma=jnp.asarray(sg, f))
 
 
 def pad_rows(arrays: dict, n_rows: int) -> dict:

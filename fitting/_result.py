@@ -199,6 +199,9 @@ class FitResult:
         derived = {
             "angstrom_exponent": _pair(*dv["angstrom_exponent"]),
             "angstrom_exponent_440_870": _pair(*dv["angstrom_exponent_440_870"]),
+            "junge_v_minus_2": _pair(*dv["junge_v_minus_2"]),
+            "angstrom_definition": "alpha(440/870) = -ln(AOD440/AOD870)/ln(440/870) of the fitted AODs; "
+                                   "junge_v_minus_2 is the Junge law's nominal v - 2",
             "aod": {str(w): _pair(*dv[f"aod_{w}"]) for w in AOD_WAVELENGTHS_NM},
             "turbidity": _pair(*dv["turbidity"]),
             "rayleigh_optical_depth_550nm": _pair(*dv["rayleigh_optical_depth_550nm"]),
@@ -252,7 +255,7 @@ class FitResult:
         dv = self.diagnostics.derived
         a4 = dv["angstrom_exponent_440_870"]
         lines.append(f"  Angstrom exponent 440/870 {a4[0]:.3f} +- {a4[1]:.2g} (Junge v - 2 = "
-                     f"{dv['angstrom_exponent'][0]:.3f}); "
+                     f"{dv['junge_v_minus_2'][0]:.3f}); "
                      f"AOD 440/550/870 = {dv['aod_440'][0]:.3f}/{dv['aod_550'][0]:.3f}/{dv['aod_870'][0]:.3f}"
                      f" (+- {dv['aod_550'][1]:.2g} at 550); turbidity {dv['turbidity'][0]:.2f}")
         for w in self.diagnostics.warnings:

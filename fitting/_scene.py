@@ -34,7 +34,8 @@ COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera", "model")
 ENCODINGS = ("linear", "srgb")
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
 _KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
-          "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm"}
+          "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm", "observer"}
+_OBSERVER_KEYS = {"altitude_m", "pressure_hpa"}
 _SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
 _SUN_TIME_KEYS = {"time", "latitude_deg", "longitude_deg", "altitude_m"}
 _SUN_KEYS = _SUN_ANGLE_KEYS | _SUN_TIME_KEYS | {"refraction"}
@@ -78,8 +79,11 @@ class Scene:
     sun_source : {"angles", "time", None}
         Which sun form the file used; with "time" the angles were computed
         (NOAA algorithm, geometric sun unless ``sun.refraction`` is true).
-    time_utc : datetime or None; latitude_deg, longitude_deg, altitude_m : float or None
+    time_utc : datetime or None; latitude_deg, longitude_deg : float or None
         The place and time of the "time" form.
+    altitude_m, pressure_hpa : float or None
+        The observer's altitude (m above sea level) and surface pressure (hPa), from the ``observer``
+        block (``sun.altitude_m`` of the time form also gives the altitude); see :meth:`site_fixed`.
     camera : dict or None
         The camera block as given (``model`` checked to exist); build it with
         ``atmos_jax._camera.camera_from_dict``.
@@ -118,6 +122,7 @@ class Scene:
     latitude_deg: float | None = None
     longitude_deg: float | None = None
     altitude_m: float | None = None
+    pressure_hpa: float | None = None
     camera: dict | None = None
     color_space: str = "linear-srgb"
     color_camera: str | None = None
@@ -133,6 +138,16 @@ class Scene:
     path: pathlib.Path | None = None
     raw: dict = field(default_factory=dict)
 
+    def site_fixed(self) -> dict:
+        """The observer's site as fixed fit values: ``{"altitude_m": .., "pressure_hpa": ..}`` (only those given;
+        ``fixed=`` of the fits takes them, the pressure defaulting to the standard atmosphere's)."""
+        out = {}
+        if self.altitude_m is not None:
+            out["altitude_m"] = float(self.altitude_m)
+        if self.pressure_hpa is not None:
+            out["pressure_hpa"] = float(self.pressure_hpa)
+        return out
+
     def to_dict(self) -> dict:
         """JSON-ready dict of the validated fields (for result.json)."""
         d = {
@@ -145,6 +160,7 @@ class Scene:
             "calibrated": self.calibrated, "radiance_units": self.radiance_units,
             "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
             "airmass": self.airmass, "ground_albedo": self.ground_albedo, "bandwidth_nm": self.bandwidth_nm,
+            "observer": {"altitude_m": self.altitude_m, "pressure_hpa": self.pressure_hpa},
             "path": str(self.path) if self.path else None,
         }
         if self.time_utc is not None:
@@ -209,6 +225,29 @@ def _read_json(path: pathlib.Path) -> dict:
     return data
 
 
+def _observer(raw: dict, scene: Scene, where: str) -> None:
+    """The ``observer`` block: ``altitude_m`` (m above sea level) and ``pressure_hpa`` (surface pressure)."""
+    obs = raw.get("observer")
+    if obs is None:
+        return
+    if not isinstance(obs, dict):
+        raise InputError(f'{where}: "observer" must be an object', 'write "observer": {"altitude_m": 230}')
+    scene.extra.update({"observer": c for c in [refuse_unknown_keys(obs, _OBSERVER_KEYS, f"{where}: observer")] if c})
+    lo, hi = -500.0, 8000.0  # atmos_jax.ALTITUDE_RANGE_M (not imported here: scene reading stays light)
+    if "altitude_m" in obs:
+        alt = _number(obs["altitude_m"], "observer altitude_m", "give metres above sea level")
+        if not lo <= alt <= hi:
+            raise InputError(f"{where}: observer altitude_m {alt:g} is outside {lo:g} ... {hi:g} m",
+                             "give the observer's altitude above sea level in metres")
+        scene.altitude_m = alt
+    if "pressure_hpa" in obs:
+        pres = _number(obs["pressure_hpa"], "observer pressure_hpa", "give the surface pressure in hPa")
+        if not 100.0 <= pres <= 1100.0:
+            raise InputError(f"{where}: observer pressure_hpa {pres:g} is outside 100 ... 1100 hPa",
+                             "give the station pressure in hPa (not reduced to sea level), e.g. 985")
+        scene.pressure_hpa = pres
+
+
 def _sun(raw: dict, scene: Scene, where: str) -> None:
     sun = raw.get("sun")
     if sun is None:
@@ -247,7 +286,11 @@ def _sun(raw: dict, scene: Scene, where: str) -> None:
         scene.time_utc = parse_time_utc(sun["time"])
         scene.latitude_deg = _number(sun["latitude_deg"], "sun latitude_deg", "give degrees north")
         scene.longitude_deg = _number(sun["longitude_deg"], "sun longitude_deg", "give degrees east")
-        scene.altitude_m = _number(sun.get("altitude_m", 0.0), "sun altitude_m", "give metres")
+        alt = _number(sun.get("altitude_m", 0.0), "sun altitude_m", "give metres")
+        if "altitude_m" in sun and scene.altitude_m is not None and alt != scene.altitude_m:
+            raise InputError(f"{where}: sun altitude_m {alt:g} m and observer altitude_m {scene.altitude_m:g} m "
+                             "differ", 'give the altitude once, in "observer": {"altitude_m": ...}')
+        scene.altitude_m = alt if scene.altitude_m is None else scene.altitude_m
         z, a = solar_position(scene.time_utc, scene.latitude_deg, scene.longitude_deg,
                               scene.altitude_m, refraction=bool(sun.get("refraction", False)))
         scene.sun_source = "time"
@@ -355,6 +398,7 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
         if am < 1.0:
             raise InputError(f"{where}: airmass {am:g} is below 1", "give the relative optical air mass (>= 1)")
         scene.airmass = am
+    _observer(raw, scene, where)
     _sun(raw, scene, where)
 
     cam = raw.get("camera")

@@ -4,8 +4,10 @@ A sequence is the 1020 nm scan starting at ``--time`` and the scans that
 follow within minutes, all wavelengths together, absolute radiances (each
 scan with its own sun zenith). Without ``--time`` every sequence of the file
 is fitted, each into its own sub-folder ``<start>_<kind>/`` of ``--out``.
-``result.json`` carries AERONET's own inversion (alpha 440-870, tau 440)
-under ``"reference"`` beside ours.
+``result.json`` carries AERONET's own inversion (alpha 440-870, tau 440, ssa440)
+under ``"reference"`` beside ours. Direct-sun AODs (``.lev15``/``.lev20``/``.aot`` of the
+same site beside the file, or ``--direct FILE``) measured within 10 min of a sequence are
+fitted with its radiances, and the single-scattering albedo is then fitted too.
 
 Example:
     atmos-fit aeronet 170901_170930_Technion_Haifa_IL.alm --time 2017-09-05T05:46:19Z --out fit/
@@ -25,6 +27,13 @@ def build_parser():
     p.add_argument("--rel-noise", type=POSITIVE, default=0.05, metavar="F", help="relative noise (default 0.05)")
     p.add_argument("--channels", default="440,500,675,870,1020", metavar="NM,..",
                    help="nominal channels to fit, or 'all' (default 440,500,675,870,1020: 1640 nm dropped)")
+    p.add_argument("--direct", action="append", metavar="FILE",
+                   help="AERONET direct-sun AOD file (.lev15, .lev20, .aot; V2 or V3), repeatable (default: those of "
+                        "the same site in the sky file's folder). With a match the AOD is fitted jointly and ssa is "
+                        "free unless --ssa says otherwise")
+    p.add_argument("--no-direct", action="store_true", help="sky radiances only (no direct-sun AOD; ssa 1 by default)")
+    p.add_argument("--direct-sigma", type=POSITIVE, default=0.01, metavar="TAU",
+                   help="1-sigma of a direct-sun AOD (default 0.01)")
     p.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
                    help="multiple scattering: auto (default: chosen with the model for the scene; sos-fast for a "
                         "--model given by name) or a fixed setting")
@@ -54,6 +63,10 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     a = build_parser().parse_args(argv)
+    if a.direct and a.no_direct:
+        import fitting
+
+        raise fitting.InputError("--direct and --no-direct contradict each other", "give one of them")
     out = start_fit(a)
     import fitting
 
@@ -69,6 +82,8 @@ def _main(argv) -> int:
                                          noise=fitting.NoiseModel(rel=a.rel_noise, floor_fraction=0.001),
                                          robust=a.robust, sun_cone_deg=a.sun_cone, channels_nm=channels_nm,
                                          multiple_scattering=a.multiple_scattering, ssa=a.ssa, inputs=inputs,
+                                         direct=None if a.no_direct else (a.direct or "auto"),
+                                         direct_sigma=a.direct_sigma,
                                          argv=command_line("aeronet", argv),
                                          on_checked=lambda i=i: progress(
                                              f"[{i + 1}/{len(seqs)}] fitting the sequence at {seqs[i].start_time.isoformat()}"
@@ -85,12 +100,14 @@ def _main(argv) -> int:
                                chain=a.chain_mode)
         ref = res.reference
         ours = ref["ours"]
-        theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}"
-                  if ref["available"] else "no AERONET inversion matched")
+        theirs = (f"AERONET alpha440-870 {ref.get('alpha440_870')}, tau440 {ref.get('tau440')}, "
+                  f"ssa440 {ref.get('ssa440')}" if ref["available"] else "no AERONET inversion matched")
+        ssa_ours = ours["ssa440"]
+        ssa_txt = (f", ssa {ssa_ours['value']:.3f} +- {ssa_ours['std']:.3f}" if ssa_ours["value"] is not None else "")
         progress(f"[{i + 1}/{len(seqs)}] {q.start_time.isoformat()}: {res.status}; ssa {res.observation['ssa_source']}; "
                  f"ours alpha440-870 "
                  f"{ours['alpha440_870']['value']:.3f} +- {ours['alpha440_870']['std']:.3f}, extinction AOD440 "
-                 f"{ours['aod440']['value']:.3f} +- {ours['aod440']['std']:.3f}; {theirs}")
+                 f"{ours['aod440']['value']:.3f} +- {ours['aod440']['std']:.3f}{ssa_txt}; {theirs}")
         if len(seqs) == 1:
             print(res.summary())
     if len(skipped) == len(seqs):

@@ -74,7 +74,10 @@ def test_k_curve_table_and_scale():
 
 def test_angstrom_and_turbidity_derived():
     p = aj.Params.from_turbidity(3.0, v=3.3)
-    assert float(aj.angstrom_exponent(p)) == pytest.approx(1.3)
+    assert float(aj.junge_angstrom_exponent(p)) == pytest.approx(1.3)
+    # the Angstrom exponent is alpha(440/870) of the AODs (the photometer's), not v - 2
+    tau = [float(aj.aerosol_optical_depth(p, w)) for w in (440e-9, 870e-9)]
+    assert float(aj.angstrom_exponent(p)) == pytest.approx(-np.log(tau[0] / tau[1]) / np.log(440 / 870), rel=1e-6)
     assert float(aj.turbidity(p)) == pytest.approx(3.0)
     # AOD spectral slope follows v - 2 up to the K(lambda) curve
     r = float(aj.aerosol_optical_depth(p, 440e-9) / aj.aerosol_optical_depth(p, 870e-9))
