@@ -120,18 +120,25 @@ def direct_sun_files() -> list:
 
 
 def aeronet_all(limit: int | None = None) -> list:
-    from fitting import find_direct_sun, load_aeronet_sequences
+    from fitting import find_direct_sun, fit_aeronet, load_aeronet_sequences
 
     direct = find_direct_sun(direct_sun_files())
     rows = []
-    seqs = [(f, q) for f in FILES for q in load_aeronet_sequences(AERONET / f) if q.inversion is not None]
-    for f, q in seqs[:limit]:
-        r = _fit(q, direct=direct)
-        r["file"] = f
-        rows.append(r)
-        print(f"  {r['start']}: alpha {r['alpha']:.3f} vs {r['aeronet_alpha']:.3f}, aod440 {r['aod440']:.3f} "
-              f"vs {r['aeronet_tau440']:.3f}, ssa {_f(r['ssa440'])} vs {_f(r['aeronet_ssa440'])} "
-              f"(direct {r['direct_sun']}) {r['status'][:9]} {r['wall_s']} s", flush=True)
+    seqs = [(f, q) for f in FILES for q in load_aeronet_sequences(AERONET / f) if q.inversion is not None][:limit]
+    for f in FILES:  # one fit_aeronet call per file: one model choice for its sequences, as the CLI does
+        batch = [q for ff, q in seqs if ff == f]
+        if not batch:
+            continue
+        t0 = time.perf_counter()
+        results = fit_aeronet(batch, direct=direct)
+        wall = (time.perf_counter() - t0) / len(batch)
+        for res in results:
+            r = _row(res, wall)
+            r["file"] = f
+            rows.append(r)
+            print(f"  {r['start']}: alpha {r['alpha']:.3f} vs {r['aeronet_alpha']:.3f}, aod440 {r['aod440']:.3f} "
+                  f"vs {r['aeronet_tau440']:.3f}, ssa {_f(r['ssa440'])} vs {_f(r['aeronet_ssa440'])} "
+                  f"(direct {r['direct_sun']}) {r['status'][:9]} {r['wall_s']} s/sequence", flush=True)
     return rows
 
 

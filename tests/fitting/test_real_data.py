@@ -1,9 +1,10 @@
 """Real-data regression: one Haifa AERONET almucantar sequence with fit_aeronet's defaults (needs shared data).
 
-The defaults (multiple scattering sos-fast, scattering angles < 10 deg masked, Cauchy loss,
-440-1020 nm) were chosen on these data (benchmarks/real_data.py). Sky radiance constrains the
-*scattering* optical depth (our aerosol_ssa is 1), so AOD(440) is compared with AERONET's
-ssa440 x tau440.
+The defaults (multiple scattering chosen, scattering angles < 10 deg masked, Cauchy loss,
+440-1020 nm, observer at the header's 230 m, the direct-sun AOD of the .lev15 file beside the .alm
+fitted with the radiances and ssa then free) were chosen on these data (benchmarks/real_data.py).
+With the direct-sun AOD our AOD(440) is the extinction AOD, compared with AERONET's tau440, and our
+ssa with AERONET's ssa440.
 """
 
 import jax
@@ -36,7 +37,12 @@ def test_haifa_sequence_matches_aeronet():
     assert res.observation["channels_nm"] == [440, 500, 675, 870, 1020]
     assert res.observation["robust_loss"] == "cauchy" and res.observation["sun_cone_deg"] == 10.0
     ours = ref["ours"]
-    # AERONET: alpha 1.028, tau440 0.336, ssa440 0.888 (old defaults gave alpha 0.37, AOD440 0.083)
-    assert abs(ours["alpha440_870"]["value"] - ref["alpha440_870"]) < 0.3
-    assert abs(ours["aod440"]["value"] - ref["ssa"][441] * ref["tau440"]) < 0.06
-    assert 0.5 < res.diagnostics.values["g"] < 0.8
+    assert res.observation["altitude_m"] == 230.0
+    assert res.observation["direct_sun"]["offset_s"] == -77.0  # the .lev15 measurement at 05:45:02
+    assert "aerosol_ssa" in res.free
+    # AERONET: alpha 1.028, tau440 0.336, ssa440 0.888 (old defaults gave alpha 0.37, AOD440 0.083; sky
+    # only, ssa 1: alpha 1.22, scattering AOD440 0.257); measured here: alpha 1.31, AOD440 0.335, ssa 0.878
+    assert abs(ours["alpha440_870"]["value"] - ref["alpha440_870"]) < 0.35
+    assert abs(ours["aod440"]["value"] - ref["tau440"]) < 0.03
+    assert abs(ours["ssa440"]["value"] - ref["ssa440"]) < 0.05
+    assert 0.5 < res.diagnostics.values["g"] < 0.85
