@@ -132,9 +132,15 @@ def _radiance_program(views, sun, params, model):
     return sky_radiance(views, sun, params, model)
 
 
+#: the candidates and references run once, on a few hundred values: compiling them costs far more
+#: than running them, so XLA's backend optimizations are skipped (-30-40 % compile time; the values
+#: are the same to rounding)
+_RUN_ONCE = {"xla_backend_optimization_level": 0}
+
+
 def _radiance(views, sun, params, model):
     """``sky_radiance`` of one candidate, compiled once per (model, shapes) and kept across processes."""
-    return persistent_call(_radiance_program, views, sun, params, model)
+    return persistent_call(_radiance_program, views, sun, params, model, compiler_options=_RUN_ONCE)
 
 
 def _errors(value, ref):
@@ -158,7 +164,8 @@ def _diffuse_program(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
 
 def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
     """The multiple-scattering term alone, in the model's channels (as ``sky_radiance`` adds it)."""
-    return persistent_call(_diffuse_program, mu_view, cos_theta, mu_sun, params, model, tuple(wavelengths_nm))
+    return persistent_call(_diffuse_program, mu_view, cos_theta, mu_sun, params, model, tuple(wavelengths_nm),
+                           compiler_options=_RUN_ONCE)
 
 
 def _judged_errors(value, total, exposure_free):

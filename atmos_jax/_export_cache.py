@@ -130,7 +130,7 @@ def _export(flat, specs):
     raise RuntimeError("could not export the program: too many custom calls without compatibility guarantees")
 
 
-def _load_or_export(fn, dynamic, static, key: str, folder: pathlib.Path):
+def _load_or_export(fn, dynamic, static, key: str, folder: pathlib.Path, compiler_options):
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     path = folder / f"{key}.bin"
     exported = None
@@ -147,11 +147,30 @@ def _load_or_export(fn, dynamic, static, key: str, folder: pathlib.Path):
         except OSError:  # a read-only cache: the program still runs, it is just not kept
             pass
     single = len(exported.out_avals) == 1
-    call = jax.jit(exported.call)
+    call = jax.jit(exported.call, compiler_options=compiler_options)
     return call, single
 
 
-def persistent_call(fn, *args):
+def _jitted_in_memory(fn, dynamic, static, compiler_options):
+    """A jit of the flat program kept for this process only (no cache directory, compiler options given)."""
+    _, treedef = jax.tree_util.tree_flatten(dynamic)
+    returned = {}
+
+    def flat(*leaves):
+        out = fn(*eqx.combine(jax.tree_util.tree_unflatten(treedef, leaves), static))
+        returned["single"] = not isinstance(out, tuple)
+        return tuple(out) if isinstance(out, tuple) else (out,)
+
+    jitted = jax.jit(flat, compiler_options=compiler_options)
+
+    def call(*leaves):
+        out = jitted(*leaves)
+        return out[0] if returned["single"] else tuple(out)
+
+    return call, None  # None: the call returns fn's own structure
+
+
+def persistent_call(fn, *args, compiler_options: dict | None = None):
     """``fn(*args)`` compiled once per (code, static arguments, shapes) and kept across processes.
 
     Array leaves of ``args`` are traced, every other leaf is static (as in
@@ -162,26 +181,35 @@ def persistent_call(fn, *args):
     Args:
         fn: a module-level function returning an array or a tuple of arrays.
         *args: its arguments (pytrees; arrays dynamic, the rest static and hashable by their text).
+        compiler_options: XLA options for this program's compile (e.g.
+            ``{"xla_backend_optimization_level": 0}`` for programs run once, where compiling
+            costs more than running: the model choice's candidates).
 
     Returns:
         What ``fn`` returns (an array, or a tuple of arrays).
     """
     folder = export_cache_dir()
-    if folder is None:
+    if folder is None and compiler_options is None:
         return _filter_jitted(fn)(*args)
     dynamic, static = eqx.partition(args, eqx.is_array)
     key = _program_key(fn, dynamic, static)
-    entry = _LOADED.get(key)
+    options_key = (key, folder, repr(sorted((compiler_options or {}).items())))
+    entry = _LOADED.get(options_key)
     if entry is None:
-        try:
-            entry = _load_or_export(fn, dynamic, static, key, folder)
-        except Exception:  # a program jax cannot export (or serialize): compile it the ordinary way
-            entry = (None, None)
-        _LOADED[key] = entry
+        if folder is None:
+            entry = _jitted_in_memory(fn, dynamic, static, compiler_options)
+        else:
+            try:
+                entry = _load_or_export(fn, dynamic, static, key, folder, compiler_options)
+            except Exception:  # a program jax cannot export (or serialize): compile it the ordinary way
+                entry = (None, None)
+        _LOADED[options_key] = entry
     call, single = entry
     if call is None:
         return _filter_jitted(fn)(*args)
     out = call(*jax.tree_util.tree_leaves(dynamic))
+    if single is None:
+        return out
     return out[0] if single else tuple(out)
 
 

@@ -4,9 +4,12 @@ Renders a 256 x 256 all-sky fisheye (sun zenith 50 deg, AOD(550) 0.15, v 3.3, sp
 ``sos`` multiple scattering, linear sRGB with the ASTM G173 sun, 2 % noise, exposure 25), writes it
 with a scene file, and runs ``atmos-fit image`` twice per configuration in fresh processes: the
 first run pays the compiles (the persistent compilation cache is cleared before it), the second
-finds them in the cache (what a second process on a same-shaped scene costs). Reported per run:
+finds them in the cache (what a second process on a same-shaped scene costs: with the persistent
+program cache of ``atmos_jax.persistent_call`` it neither traces nor compiles). Reported per run:
 the process wall time, the fit's own ``wall_time_s`` (solve + diagnostics), the steps, and the
-fitted AOD(550) and v.
+fitted AOD(550) and v. Then the same command twice in ONE process: the second call is the fit after
+compile (model choice, both solves, diagnostics, outputs), and a process's wall time minus that call
+is what the process pays for starting, importing, tracing and compiling (or reading the caches).
 
 Usage:
     python -m benchmarks.bench_photo_fit [--out DIR]   # writes benchmarks/results/photo_fit.md
@@ -67,13 +70,38 @@ def run_fit(photo, scene, out, extra, cache) -> dict:
             "multiple_scattering": r["model"]["multiple_scattering"], "nodes": r["model"]["nodes"]}
 
 
+_TWICE = """
+import json, sys, time
+from fitting.cli import main
+calls = []
+for out in sys.argv[2:4]:
+    t0 = time.perf_counter()
+    rc = main(["image", sys.argv[1], "--scene", sys.argv[4], "--out", out, "--force", *sys.argv[5:]])
+    calls.append(time.perf_counter() - t0)
+    assert rc in (0, None), rc
+print("TIMES", json.dumps(calls))
+"""
+
+
+def run_twice_in_one_process(photo, scene, out, extra, cache) -> dict:
+    """Two fits of the same photo in ONE process: the second call's time is the fit after compile."""
+    env = dict(os.environ, ATMOS_JAX_CACHE=str(cache))
+    done = subprocess.run([sys.executable, "-c", _TWICE, str(photo), str(out / "a"), str(out / "b"), str(scene),
+                           *extra], env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr[-2000:])
+    first, second = json.loads(done.stdout.split("TIMES", 1)[1])
+    r = json.loads((out / "b" / "result.json").read_text())
+    return {"call_1_s": first, "call_2_s": second, "fit_2_s": r["wall_time_s"]}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="/tmp/bench_photo_fit")
     a = ap.parse_args(argv)
     out = pathlib.Path(a.out)
     photo, scene = make_photo(out)
-    rows = []
+    rows, warm = [], {}
     for label, extra in (("defaults", []), ("single scattering", ["--multiple-scattering", "none"])):
         cache = out / f"cache-{label.replace(' ', '-')}"
         shutil.rmtree(cache, ignore_errors=True)
@@ -81,6 +109,8 @@ def main(argv=None) -> int:
             rec = run_fit(photo, scene, out / "fit", extra, cache)
             rows.append({"config": label, "run": attempt, **rec})
             print(rows[-1], flush=True)
+        warm[label] = run_twice_in_one_process(photo, scene, out / "twice", extra, cache)
+        print(label, warm[label], flush=True)
     lines = ["# 256 x 256 photo fit: wall time (`python -m benchmarks.bench_photo_fit`)", "",
              f"Truth AOD(550) {AOD550}, v {V}; {time.strftime('%Y-%m-%d %H:%M')}, machine: "
              f"{os.cpu_count()}-core CPU.", "",
@@ -90,6 +120,19 @@ def main(argv=None) -> int:
         lines.append(f"| {r['config']} | {r['run']} | {r['process_s']:.1f} | {r['fit_s']:.1f} | {r['steps']} | "
                      f"{r['nodes']} nodes, {r['multiple_scattering']} | {r['aod550']:.4f} | {r['v']:.3f} | "
                      f"{r['status']} |")
+    lines += ["", "After compile (two calls of `atmos-fit image`'s `main` in one process, the second timed; model "
+              "choice, both solves, diagnostics and outputs included), and what a new process pays beyond that "
+              "(process wall time minus the warm call: start-up, imports, tracing or reading the cached programs, "
+              "compiling or loading the executables):", "",
+              "| config | warm call s | warm fit s | first process: beyond the warm call s | "
+              "second process: beyond the warm call s |", "|---|---|---|---|---|"]
+    for label, w in warm.items():
+        first, second = (r["process_s"] for r in rows if r["config"] == label)
+        lines.append(f"| {label} | {w['call_2_s']:.1f} | {w['fit_2_s']:.1f} | {first - w['call_2_s']:.1f} | "
+                     f"{second - w['call_2_s']:.1f} |")
+    if len(warm) == 2:
+        ratio = warm["defaults"]["call_2_s"] / warm["single scattering"]["call_2_s"]
+        lines += ["", f"Defaults / single scattering, warm call: {ratio:.2f}x."]
     (HERE / "results" / "photo_fit.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -66,3 +66,15 @@ def test_a_damaged_file_is_exported_again(cache_dir):
     out = persistent_call(_affine, x, atmos_jax.Params(c=1.0), 1.0)
     np.testing.assert_allclose(out[0], [0.0, 1.0])
     assert path.stat().st_size > 100
+
+
+def test_compiler_options_without_a_cache_dir_keep_the_values():
+    assert atmos_jax.export_cache_dir() is None
+    x = jnp.linspace(0.0, 2.0, 7)
+    plain = persistent_call(_affine, x, atmos_jax.Params(c=1.5), 2.0)
+    quick = persistent_call(_affine, x, atmos_jax.Params(c=1.5), 2.0,
+                            compiler_options={"xla_backend_optimization_level": 0})
+    np.testing.assert_allclose(quick[0], plain[0], rtol=1e-12)
+    np.testing.assert_allclose(quick[1], plain[1], rtol=1e-12)
+    single = persistent_call(jnp.sum, x, compiler_options={"xla_backend_optimization_level": 0})
+    assert np.ndim(single) == 0 and float(single) == pytest.approx(float(np.sum(x)))
