@@ -4,7 +4,9 @@
 absorption). ``ssa=0.9`` (or ``fixed={"ssa": 0.9}``) fixes it, ``ssa="free"``
 (or ``ssa`` / ``aerosol_ssa`` in ``free``) fits it in [0.5, 1]; ``fit_aeronet``
 also takes ``ssa="aeronet"`` (AERONET's own ssa440 from the matched inversion:
-a comparison mode that uses AERONET's product as an input). The reported AOD
+a comparison mode that uses AERONET's product as an input); with a direct-sun AOD matched to an
+AERONET sequence ``fit_aeronet`` frees ssa when ``ssa`` is None (the extinction is then measured,
+so the sky's brightness separates ssa from the AOD). The reported AOD
 is always the extinction AOD (scattering / ssa); with ssa = 1 it equals the
 scattering AOD that sky radiance measures.
 
