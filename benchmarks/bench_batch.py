@@ -18,9 +18,15 @@ The model is modest so the benchmark runs in minutes on a 2-core VM: ``--model f
 the photos are rendered with the same model. Free parameters: the defaults (c, v, g: the aureole
 is in view). The projected site-year: one frame every 30 s for 12 h a day, 525,600 frames.
 
+``--aeronet``: instead, one ``atmos-fit batch`` over the shared AERONET Technion Haifa almucantar
+files (2017-04, 2017-05, 2017-09; every sequence with an AERONET inversion: ``sequences=inversion``)
+with ``fit_aeronet``'s defaults, and the table against AERONET's inversions (alpha 440-870, tau440,
+ssa440) as a figure: ``benchmarks/results/batch_aeronet.{md,png}``.
+
 Usage:
     python -m benchmarks.bench_batch [--n 100] [--baseline 3] [--workers 0,1,2]
     # writes benchmarks/results/batch.md and batch.json
+    python -m benchmarks.bench_batch --aeronet [--workers 0]
 """
 
 from __future__ import annotations
@@ -142,8 +148,61 @@ def compare(batch_out: pathlib.Path, singles: dict) -> dict:
     return {"n_values": n, "n_equal": n_ok, "worst_rel": worst_rel, "worst_sigma": worst_sigma}
 
 
+AERONET_DIR = pathlib.Path(os.environ.get("ATMOS_JAX_SHARED", "/work/shared/data")) / "external" / \
+    "aeronet-technion-haifa" / "data" / "aeronet"
+AERONET_FILES = ("2017_04/170401_170430_Technion_Haifa_IL.alm", "2017_05/170501_170531_Technion_Haifa_IL.alm",
+                 "2017_09/170901_170930_Technion_Haifa_IL.alm")
+
+
+def aeronet_batch(work: pathlib.Path, outdir: pathlib.Path, workers: int) -> int:
+    import pandas as pd
+
+    work.mkdir(parents=True, exist_ok=True)
+    rows = ["id,kind,data,scene,sequences"]
+    for f in AERONET_FILES:
+        rows.append(f"haifa-{f[:7]},aeronet,{AERONET_DIR / f},,inversion")
+    manifest = work / "aeronet.csv"
+    manifest.write_text("\n".join(rows) + "\n")
+    out = work / "batch-aeronet"
+    shutil.rmtree(out, ignore_errors=True)
+    wall = _run([sys.executable, "-m", "fitting.cli", "batch", str(manifest), "--out", str(out), "--workers",
+                 str(workers), "--no-progress"], work / "cache-aeronet")
+    table = pd.read_csv(out / "results.csv")
+    ok = table[table["status"] != "error"]
+    pairs = [("angstrom_exponent_440_870", "aeronet_alpha440_870", "alpha (440-870)"),
+             ("aod_440", "aeronet_tau440", "AOD / tau (440 nm)"), ("aerosol_ssa", "aeronet_ssa440", "ssa (440 nm)")]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4))
+    lines = ["# Batch: AERONET Technion Haifa almucantars (every sequence with an inversion)", "",
+             f"`atmos-fit batch` over {len(AERONET_FILES)} files, `fit_aeronet` defaults, --workers {workers}: "
+             f"{len(ok)} of {len(table)} sequences fitted in {wall:.0f} s (one process, empty compile cache).", "",
+             "| quantity | n | median ours - AERONET | median abs |", "|---|---|---|---|"]
+    for ax, (ours, ref, label) in zip(axes, pairs):
+        sub = ok[[ours, f"{ours}_std", ref]].dropna()
+        ax.errorbar(sub[ref], sub[ours], yerr=sub[f"{ours}_std"], fmt="o", ms=4, capsize=2)
+        lo, hi = float(min(sub[ref].min(), sub[ours].min())), float(max(sub[ref].max(), sub[ours].max()))
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+        ax.set_xlabel(f"AERONET {label}")
+        ax.set_ylabel(f"atmos-fit {label}")
+        d = sub[ours] - sub[ref]
+        lines.append(f"| {label} | {len(sub)} | {d.median():+.3f} | {d.abs().median():.3f} |")
+    fig.tight_layout()
+    outdir.mkdir(parents=True, exist_ok=True)
+    fig.savefig(outdir / "batch_aeronet.png", dpi=110)
+    lines += ["", "Our ssa is fixed at 1 unless the fit frees it (the default without direct-sun data), so its "
+              "row compares a fixed value where ssa was not fitted.", "", "![ours vs AERONET](batch_aeronet.png)"]
+    (outdir / "batch_aeronet.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--aeronet", action="store_true", help="the AERONET Haifa batch instead of the photos")
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--baseline", type=int, default=3)
     ap.add_argument("--workers", default="0,1,2")
@@ -151,6 +210,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results"))
     a = ap.parse_args(argv)
     work = pathlib.Path(a.work)
+    if a.aeronet:
+        return aeronet_batch(work, pathlib.Path(a.out), int(a.workers.split(",")[0]))
     t0 = time.perf_counter()
     manifest = make_photos(work / "photos", a.n)
     print(f"rendered {a.n} photos in {time.perf_counter() - t0:.1f} s", flush=True)
