@@ -30,7 +30,7 @@ from ._errors import InputError
 from ._files import file_sha256
 from ._fit import DEFAULT_FREE_IMAGE, WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G, fit_observation, require_float64
 from ._io_image import SkyImage, read_image, read_mask, validate_image
-from ._model_choice import auto_model, image_model, is_auto, with_multiple_scattering
+from ._model_choice import auto_model, image_model, is_auto, rechoose_at_estimates, with_multiple_scattering
 from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, image_observation
 from ._parameters import parse_free
 from ._result import FitResult, ImageFit
@@ -217,8 +217,22 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
              "min_scattering_angle_deg": float(min_scattering_angle_deg(view_dirs, data.sun_dir))}
     summary = ImageFit(path=img.path, sha256=img.sha256, pixels=img.pixels, camera=camera, sun_dir=data.sun_dir,
                        sky=valid & (dirs[..., 2] > 0), scene=sc)
-    return fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
-                           multistart=multistart, max_steps=max_steps,
-                           fixed_reason=WHY_FIXED_IMAGE_G if "g" in free else WHY_FIXED_IMAGE, notes=notes,
-                           observation_facts=facts, inputs=data.inputs, argv=argv, noise=noise, reweight=True,
-                           model_choice=choice, image=summary)
+    def fit(model, model_choice, fit_notes, start_values, starts):
+        return fit_observation(obs, info, free=free, model=model, fixed=fixed, start=start_values, solver=solver,
+                               multistart=starts, max_steps=max_steps,
+                               fixed_reason=WHY_FIXED_IMAGE_G if "g" in free else WHY_FIXED_IMAGE, notes=fit_notes,
+                               observation_facts=facts, inputs=data.inputs, argv=argv, noise=noise, reweight=True,
+                               model_choice=model_choice, image=summary)
+
+    res = fit(mdl, choice, notes, start, multistart)
+    if choice is None:
+        return res
+    # the choice was judged at the default parameters; judged again at the estimates, a hazier or more
+    # forward-scattering sky than the default may need a costlier configuration: then the fit is repeated
+    mdl2, choice2, refit = rechoose_at_estimates(base, scene_facts, mdl, choice, res.params(), ms_mode,
+                                                 where="of the fitted samples")
+    notes = [n for n in notes if n != choice["note"]] + [choice2["note"]]
+    if not refit:
+        return dataclasses.replace(res, model_choice=choice2, notes=tuple(choice2["note"] if n == choice["note"] else n
+                                                                          for n in res.notes))
+    return fit(mdl2, choice2, notes, {n: res.estimates[n] for n in free}, 0)

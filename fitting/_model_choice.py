@@ -20,7 +20,7 @@ import numpy as np
 from ._errors import InputError
 
 __all__ = ["AUTO_TOLERANCE", "auto_base_model", "auto_model", "auto_model_directions", "image_model", "is_auto",
-           "multiple_scattering_words", "model_from_name", "with_multiple_scattering"]
+           "multiple_scattering_words", "model_from_name", "rechoose_at_estimates", "with_multiple_scattering"]
 
 
 def auto_base_model():
@@ -137,6 +137,45 @@ def auto_model(base, scene: dict, tolerance: float = AUTO_TOLERANCE, wavelengths
                      f"rms {facts['error_rms']:.2e} on {facts['n_samples']} {where} against the "
                      f"all-physics reference{met}")
     return mdl, facts
+
+
+def _cost_rank(model) -> tuple:
+    """Order of configurations by cost: the multiple-scattering rung first, then the quadrature's cost."""
+    import atmos_jax
+
+    ladder = atmos_jax.MS_LADDER
+    rung = ladder.index(model.multiple_scattering) if model.multiple_scattering in ladder else len(ladder)
+    return rung, atmos_jax.relative_cost(model)
+
+
+def rechoose_at_estimates(base, scene: dict, model, facts: dict, params, multiple_scattering: str = "auto",
+                          where: str = "of the scene's directions"):
+    """The model choice judged again at the fitted parameters: (model, facts, refit).
+
+    The first choice is judged at the default parameters (the fit's start); a hazy or strongly
+    forward-scattering sky may need more (multiple scattering grows with the optical depth and
+    the aureole with g). The candidates' programs are compiled already, so this costs their run
+    time only. When the choice at ``params`` is no costlier than ``model`` (same rung of
+    ``MS_LADDER`` or lower, and a quadrature no dearer), ``model`` is kept and ``facts`` record
+    the check; otherwise the costlier choice is returned with ``refit=True`` (the fit is repeated
+    with it, from the estimates) and its facts keep the first choice under ``"first_choice"``.
+    """
+    again, again_facts = auto_model(base, dict(scene, params=params), facts["tolerance"],
+                                    tuple(facts["judged_wavelengths_nm"]), multiple_scattering, where)
+    check = {"geometry": again.geometry, "nodes": again.nodes, "multiple_scattering": again.multiple_scattering,
+             "met": again_facts["met"], "error_max": again_facts["error_max"], "error_rms": again_facts["error_rms"]}
+    if _cost_rank(again) <= _cost_rank(model):
+        kept = dict(facts, rechecked_at_estimates=check)
+        kept["note"] = (facts["note"] + "; judged again at the estimates, the cheapest configuration there is "
+                        f"{again.geometry}, {again.nodes} nodes, multiple scattering {multiple_scattering_words(again)}"
+                        " (no costlier than the one fitted: kept)")
+        return model, kept, False
+    first = {k: facts[k] for k in ("geometry", "nodes", "multiple_scattering", "error_max", "error_rms")}
+    again_facts = dict(again_facts, first_choice=first, rechecked_at_estimates=check)
+    again_facts["note"] = (again_facts["note"] + f"; chosen again at the estimates of a first fit with {model.geometry}, "
+                           f"{model.nodes} nodes, multiple scattering {multiple_scattering_words(model)} (judged at "
+                           "the default parameters, which needed less), and the fit repeated from those estimates")
+    return again, again_facts, True
 
 
 def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE,
