@@ -13,11 +13,14 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ._fit import DEFAULT_FREE_ABSOLUTE, DEFAULT_FREE_RELATIVE, fit_observation, require_float64
 from ._io_spectra import SkySpectra, read_sky_spectra_csv
-from ._model_choice import auto_model_directions, is_auto, multiple_scattering_words, with_multiple_scattering
+from ._model_choice import (auto_model_directions, is_auto, multiple_scattering_words,
+                            rechoose_directions_at_estimates, with_multiple_scattering)
 from ._observation import DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, spectra_observation
 from ._parameters import parse_free
 from ._radiance_units import fractional_day_of_year, unit_scale
@@ -72,17 +75,32 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     if on_checked is not None:
         on_checked()
     base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=exposure == "fixed")
-    choice = None
+    choice, chosen = None, base
     if is_auto(model):
-        base, choice = auto_model_directions(base, view_dirs, sun_dirs, info.wavelengths_nm, notes,
-                                             multiple_scattering=ms_mode, exposure_free=exposure != "fixed")
-    mdl = base.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
-    notes.append(f"multiple scattering {multiple_scattering_words(mdl)}")
+        chosen, choice = auto_model_directions(base, view_dirs, sun_dirs, info.wavelengths_nm, notes,
+                                               multiple_scattering=ms_mode, exposure_free=exposure != "fixed")
+    mdl = chosen.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
+    ms_note = f"multiple scattering {multiple_scattering_words(mdl)}"
+    notes.append(ms_note)
     if ssa_note:
         notes.append(ssa_note)
     inputs = {str(sp.path): sp.sha256} if sp.path else {}
     facts = {"units": sc.radiance_units or "relative", "bandwidth_nm": bw, "sun_cone_deg": sun_cone_deg,
              "scene": sc.to_dict(), "wavelengths_nm": list(info.wavelengths_nm)}
-    return fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
-                           multistart=multistart, max_steps=max_steps, notes=notes, observation_facts=facts,
-                           inputs=inputs, argv=argv, noise=noise, model_choice=choice)
+    res = fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start=start, solver=solver,
+                          multistart=multistart, max_steps=max_steps, notes=notes, observation_facts=facts,
+                          inputs=inputs, argv=argv, noise=noise, model_choice=choice)
+    if choice is None:
+        return res
+    # judged again at the estimates (the first choice saw the default parameters): refit if they need more
+    again, choice2, refit = rechoose_directions_at_estimates(base, view_dirs, sun_dirs, info.wavelengths_nm, chosen,
+                                                             choice, res.params(), ms_mode, exposure != "fixed")
+    swapped = tuple(choice2["note"] if n == choice["note"] else n for n in res.notes)
+    if not refit:
+        return dataclasses.replace(res, model_choice=choice2, notes=swapped)
+    mdl = again.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
+    notes = [choice2["note"] if n == choice["note"] else f"multiple scattering {multiple_scattering_words(mdl)}"
+             if n == ms_note else n for n in notes]
+    return fit_observation(obs, info, free=free, model=mdl, fixed=fixed, start={n: res.estimates[n] for n in free},
+                           solver=solver, max_steps=max_steps, notes=notes, observation_facts=facts, inputs=inputs,
+                           argv=argv, noise=noise, model_choice=choice2)

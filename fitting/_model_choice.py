@@ -20,7 +20,8 @@ import numpy as np
 from ._errors import InputError
 
 __all__ = ["AUTO_TOLERANCE", "auto_base_model", "auto_model", "auto_model_directions", "image_model", "is_auto",
-           "multiple_scattering_words", "model_from_name", "rechoose_at_estimates", "with_multiple_scattering"]
+           "multiple_scattering_words", "model_from_name", "rechoose_at_estimates",
+           "rechoose_directions_at_estimates", "with_multiple_scattering"]
 
 
 def auto_base_model():
@@ -178,6 +179,17 @@ def rechoose_at_estimates(base, scene: dict, model, facts: dict, params, multipl
     return again, again_facts, True
 
 
+def _directions_scene(view_dirs, sun_dirs, wavelengths_nm, exposure_free: bool):
+    """(scene, judged bands, sun zenith deg) of measured directions: the lowest sun, band edges and middle."""
+    sun_dirs = np.asarray(sun_dirs, float).reshape(-1, 3)
+    sun = sun_dirs[int(np.argmin(sun_dirs[:, 2]))]
+    view_dirs = np.unique(np.round(np.asarray(view_dirs, float).reshape(-1, 3), 9), axis=0)
+    wl = np.sort(np.asarray(wavelengths_nm, float))
+    bands = (wl[0], wl[len(wl) // 2], wl[-1]) if len(wl) >= 3 else tuple(wl)
+    sun_zenith = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
+    return {"sun_dir": sun, "view_dirs": view_dirs, "exposure_free": exposure_free}, bands, sun_zenith
+
+
 def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list, tolerance: float = AUTO_TOLERANCE,
                           multiple_scattering: str = "auto", exposure_free: bool = False):
     """``auto_model`` for measured directions (spectra, AERONET scans): (model, facts); appends a note.
@@ -186,18 +198,22 @@ def auto_model_directions(base, view_dirs, sun_dirs, wavelengths_nm, notes: list
     so one configuration (one compile) serves every row; the bands judged are
     the shortest, middle and longest measured wavelengths.
     """
-    sun_dirs = np.asarray(sun_dirs, float).reshape(-1, 3)
-    sun = sun_dirs[int(np.argmin(sun_dirs[:, 2]))]
-    view_dirs = np.unique(np.round(np.asarray(view_dirs, float).reshape(-1, 3), 9), axis=0)
-    wl = np.sort(np.asarray(wavelengths_nm, float))
-    bands = (wl[0], wl[len(wl) // 2], wl[-1]) if len(wl) >= 3 else tuple(wl)
-    sun_zenith = float(np.degrees(np.arccos(np.clip(sun[2], -1.0, 1.0))))
-    mdl, facts = auto_model(base, {"sun_dir": sun, "view_dirs": view_dirs, "exposure_free": exposure_free},
-                            tolerance, bands, multiple_scattering,
+    scene, bands, sun_zenith = _directions_scene(view_dirs, sun_dirs, wavelengths_nm, exposure_free)
+    mdl, facts = auto_model(base, scene, tolerance, bands, multiple_scattering,
                             where=f"of the measured directions at sun zenith {sun_zenith:.1f} deg")
     facts["judged_sun_zenith_deg"] = sun_zenith
     notes.append(facts["note"])
     return mdl, facts
+
+
+def rechoose_directions_at_estimates(base, view_dirs, sun_dirs, wavelengths_nm, model, facts: dict, params,
+                                     multiple_scattering: str = "auto", exposure_free: bool = False):
+    """:func:`rechoose_at_estimates` for measured directions (the scene of :func:`auto_model_directions`)."""
+    scene, _, sun_zenith = _directions_scene(view_dirs, sun_dirs, wavelengths_nm, exposure_free)
+    mdl, again, refit = rechoose_at_estimates(base, scene, model, facts, params, multiple_scattering,
+                                              where=f"of the measured directions at sun zenith {sun_zenith:.1f} deg")
+    again["judged_sun_zenith_deg"] = sun_zenith
+    return mdl, again, refit
 
 
 def image_model(base, color_space: str = "linear-srgb", color_camera: str | None = None):
