@@ -209,15 +209,16 @@ def with_direct_aod(obs: Observation, wavelength_nm, aod, sigma=DIRECT_AOD_SIGMA
 
 
 def pad_rows(arrays: dict, n_rows: int) -> dict:
-    """Pad (N, ...) arrays to ``n_rows`` rows: directions to the zenith, weights to 0, sigma/scale to 1."""
+    """Pad (N, ...) arrays to ``n_rows`` rows: views to the zenith, weights to 0, sigma/scale to 1, and the
+    sun of the first row (a sun of its own would add a multiple-scattering field to every evaluation)."""
     n = arrays["observed"].shape[0]
     if n >= n_rows:
         return arrays
     extra = n_rows - n
     out = {}
     for k, a in arrays.items():
-        fill = {"view_dirs": np.array([0.0, 0.0, 1.0]), "sun_dirs": np.array([0.0, 0.0, 1.0]),
-                "sigma": 1.0, "scale": 1.0}.get(k, 0.0)
+        own_sun = a[0] if k == "sun_dirs" and n > 0 else np.array([0.0, 0.0, 1.0])
+        fill = {"view_dirs": np.array([0.0, 0.0, 1.0]), "sun_dirs": own_sun, "sigma": 1.0, "scale": 1.0}.get(k, 0.0)
         pad = np.broadcast_to(np.asarray(fill, float), (extra,) + a.shape[1:])
         out[k] = np.concatenate([a, pad], axis=0)
     return out
