@@ -325,13 +325,15 @@ def _causes(pattern: str | None) -> str:
 
 def stopped_at_step_limit(result) -> bool:
     """Whether a fit's solver stopped on its step budget (``optx.RESULTS.max_steps_reached``) rather than on
-    its tolerances. Such a fit already warns ("the solver did not converge (failed: the maximum number of
-    solver steps was reached)"); the fronts may restart it from where it stopped (``fit_aeronet`` does, once).
+    its tolerances (``max_steps_reached`` or ``nonlinear_max_steps_reached``). Such a fit already warns ("the
+    solver did not converge (failed: the maximum number of steps was reached ...)"); the fronts may restart it from where it stopped (``fit_aeronet`` does, once).
     ``result``: a ``FitResult`` (its ``solver_result``) or an ``optx.RESULTS`` member."""
     import optimistix as optx
 
     member = getattr(result, "solver_result", result)
-    return member is not None and bool(member == optx.RESULTS.max_steps_reached)
+    limits = [getattr(optx.RESULTS, n) for n in ("max_steps_reached", "nonlinear_max_steps_reached")
+              if hasattr(optx.RESULTS, n)]  # optx.least_squares reports the second
+    return member is not None and any(bool(member == m) for m in limits)
 
 
 def assess_fit(args, theta, diag, *, theta0, sigma_source: str = "", starts=None, channels=()) -> FitQuality:

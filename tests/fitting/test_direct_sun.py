@@ -157,3 +157,13 @@ def test_with_direct_aod_checks():
         with_direct_aod(obs, WL, -tau)
     with pytest.raises(InputError, match="not positive"):
         with_direct_aod(obs, WL, tau, 0.0)
+
+
+def test_step_limit_is_recognised():
+    import optimistix as optx
+
+    from fitting._fit_quality import stopped_at_step_limit
+
+    assert stopped_at_step_limit(optx.RESULTS.nonlinear_max_steps_reached)  # what optx.least_squares reports
+    assert stopped_at_step_limit(optx.RESULTS.max_steps_reached)
+    assert not stopped_at_step_limit(optx.RESULTS.successful) and not stopped_at_step_limit(None)
