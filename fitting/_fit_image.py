@@ -169,7 +169,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     user_free = parse_free(free) if free is not None else None
     notes = []
     sc, camera, img = data.scene, data.camera, data.image
-    fixed = dict(fixed or {})
+    fixed = dict(sc.site_fixed(), **(fixed or {}))  # the observer's altitude and pressure from the scene
     if sc.ground_albedo is not None and "ground_albedo" not in fixed and "albedo" not in fixed:
         fixed["ground_albedo"] = sc.ground_albedo
     calibrated = bool(sc.calibrated)

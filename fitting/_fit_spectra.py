@@ -63,6 +63,7 @@ def fit_spectra(spectra, scene, *, free=None, model="auto", solver="lm", bandwid
     scale, exposure = unit_scale(sc.radiance_units, fractional_day_of_year(sc.time_utc), bw, notes)
     default = DEFAULT_FREE_ABSOLUTE if exposure == "fixed" else DEFAULT_FREE_RELATIVE
     free = parse_free(free) if free is not None else default
+    fixed = dict(sc.site_fixed(), **(fixed or {}))  # the observer's altitude and pressure from the scene
     free, fixed, ssa_note = apply_ssa(ssa, free, fixed)
     view_dirs = np.asarray(atmos_jax.direction_from_angles(np.radians(sp.view_zenith_deg),
                                                            np.radians(sp.view_azimuth_deg)))

@@ -110,8 +110,9 @@ def add_fit_options(p: argparse.ArgumentParser, default_free: str, aeronet_ssa: 
         g.add_argument("--ssa", type=lambda t: ssa_value(t, True), metavar="VALUE|free|aeronet",
                        help="aerosol single-scattering albedo: a value in (0, 1] (fixed), free (fitted in "
                             "0.5..1), or aeronet (fixed at AERONET's own ssa440 of the matched inversion: "
-                            "uses AERONET's product as an input). Default 1 (no absorption: the AOD is then "
-                            "a scattering AOD)")
+                            "uses AERONET's product as an input). Default: free when a direct-sun AOD is matched "
+                            "to the sequence (the measured extinction makes it identifiable), else 1 (no "
+                            "absorption: the AOD is then a scattering AOD)")
     else:
         g.add_argument("--ssa", type=ssa_value, metavar="VALUE|free",
                        help="aerosol single-scattering albedo: a value in (0, 1] (fixed) or free (fitted in "
