@@ -23,7 +23,7 @@ import atmos_jax
 
 from ._diagnostics import diagnose
 from ._errors import InputError
-from ._fit import WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G
+from ._fit import WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G, sigma_source
 from ._fit_image import default_free_image, load_image_inputs, min_scattering_angle_deg
 from ._fit_quality import assess_fit
 from ._model_choice import image_model, is_auto, with_multiple_scattering
@@ -32,7 +32,7 @@ from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreePara
 from ._result import FitResult, ImageFit, provenance
 from ._ssa import apply_ssa
 
-__all__ = ["PreparedImage", "prepare_image", "group_key", "fixed_and_start", "finish_image", "sigma_source",
+__all__ = ["PreparedImage", "prepare_image", "group_key", "fixed_and_start", "finish_image",
            "REWEIGHT_NOTE"]
 
 REWEIGHT_NOTE = ("noise sigma recomputed from the fitted values and the fit repeated once "
@@ -152,18 +152,6 @@ def fixed_and_start(free: tuple, fixed: dict) -> tuple[FreeParameters, dict, dic
             problem = str(e).partition("; ")[0]
             raise InputError(f"{what} {problem}", "give g within the range the model supports") from None
     return fp, fixed_all, start_all
-
-
-def sigma_source(info, noise: NoiseModel, *, reweighted: bool) -> str:
-    """Which sigma the residuals were divided by, in words (the words ``fit_observation`` uses)."""
-    if info.sigma_calibrated:
-        return "calibrated: sigma given with the data"
-    on = "the fitted values" if reweighted else "the data"
-    if noise.kind == "poisson-gaussian":
-        model = f"poisson-gaussian sqrt({noise.gain:g} |y| + {noise.read_noise:g}^2)"
-    else:
-        model = f"relative {noise.rel:g} |y| + {noise.floor_fraction:g} x channel median"
-    return f"noise model (not calibrated): {model}, y = {on}"
 
 
 def finish_image(p: PreparedImage, args, sol, theta0, *, model, choice, choice_notes, reweighted: bool,

@@ -33,7 +33,7 @@ from ._observation import NoiseModel, check_observation
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values
 from ._result import FitResult, provenance
 
-__all__ = ["fit_observation", "require_float64", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
+__all__ = ["fit_observation", "require_float64", "sigma_source", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
            "DEFAULT_FREE_RELATIVE", "WHY_FIXED_IMAGE", "WHY_FIXED_IMAGE_G", "WHY_FIXED_SPECTRA"]
 
 DEFAULT_FREE_IMAGE = ("c", "v")
@@ -104,7 +104,7 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     diag = diagnose(args, sol.theta, sol.cost, sigma_calibrated=info.sigma_calibrated, status=sol.status)
     # a poor fit says so, calibrated or not: reduced chi-square with the sigma used, residual structure
     quality = assess_fit(args, sol.theta, diag, theta0=theta0, starts=starts, channels=info.channel_names,
-                         sigma_source=_sigma_source(info, noise, reweighted=reweight and sol.success))
+                         sigma_source=sigma_source(info, noise, reweighted=reweight and sol.success))
     diag = dataclasses.replace(diag, warnings=list(diag.warnings) + list(quality.warnings))
     status = quality.status(sol.status)
     facts = {"n_rows": info.n_rows_used, "n_values": obs.n_used, "channels": list(info.channel_names),
@@ -124,7 +124,7 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
                      reference=reference(diag) if callable(reference) else reference, quality=quality)
 
 
-def _sigma_source(info, noise: NoiseModel, *, reweighted: bool) -> str:
+def sigma_source(info, noise: NoiseModel, *, reweighted: bool) -> str:
     """Which sigma the residuals were divided by, in words (for the fit-quality report)."""
     if info.sigma_calibrated:
         return "calibrated: sigma given with the data"
