@@ -33,6 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import atmos_jax
+
 from ._least_squares import FitArgs, aod_residuals, predicted_radiance, profiled_exposure, robust_transform
 from ._parameters import C_UNIT, coordinate_name
 
@@ -126,8 +128,6 @@ def _linearize_arrays(theta, args: FitArgs):
 def linearize(theta, args: FitArgs):
     """``((m, e), (dm, de))`` of :func:`_linearize_impl`, compiled once per args structure (kept across
     processes when a compilation cache is set); the fit core reuses it for the reweighting."""
-    import atmos_jax
-
     m, e, dm, de = atmos_jax.persistent_call(_linearize_arrays, theta, args)
     return (m, e), (dm, de)
 _robust_slope = eqx.filter_jit(lambda r, kind, k: jax.vmap(jax.grad(lambda x: robust_transform(x, kind, k)))(r))
@@ -165,6 +165,24 @@ def _residual_jacobians(theta, args: FitArgs):
 _aod_block = eqx.filter_jit(lambda theta, args: (aod_residuals(theta, args), jax.jacfwd(aod_residuals)(theta, args)))
 
 
+def _scaled_values_jacobian(theta, args: FitArgs):
+    """The free parameters' scaled values (c as c_scaled) and their derivative w.r.t. theta (one program)."""
+    fixed = args.fixed_dict()
+
+    def scaled(t):
+        return args.free.scaled_values(t, fixed)
+
+    return scaled(theta), jax.jacfwd(scaled)(theta)
+
+
+def _derived_jacobian(scaled_free, args: FitArgs):
+    """:func:`derived_quantities` at the scaled free values and its Jacobian (one program, not op by op)."""
+    def derived(x):
+        return derived_quantities(_full_values(x, args))
+
+    return derived(scaled_free), jax.jacfwd(derived)(scaled_free)
+
+
 def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = False,
              status: str = "converged") -> Diagnostics:
     """Covariance, correlation, singular values, derived values and warnings at ``theta``."""
@@ -172,10 +190,8 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     theta = jnp.asarray(theta)
     names = free.names
     n = len(names)
-    fixed = args.fixed_dict()
     _, j_theta, joint, exposure, fitted = _residual_jacobians(theta, args)
-    dvals = np.asarray(jax.jacfwd(lambda t: free.scaled_values(t, fixed))(theta))  # d(scaled value)/d(theta)
-    vals_scaled = np.asarray(free.scaled_values(theta, fixed))  # c as c_scaled
+    vals_scaled, dvals = (np.asarray(x) for x in atmos_jax.persistent_call(_scaled_values_jacobian, theta, args))
     # the solver's box coordinates u (log_aod550 for c, the value itself otherwise): well conditioned
     sig = 1.0 / (1.0 + np.exp(-np.asarray(theta)))
     du_dtheta = (np.asarray(free.upper) - np.asarray(free.lower)) * sig * (1.0 - sig)
@@ -197,10 +213,7 @@ def diagnose(args: FitArgs, theta, cost: float, *, sigma_calibrated: bool = Fals
     corr_u = _correlation(cov_u)
     values = {nm: float(vals_scaled[i] * unit[i]) for i, nm in enumerate(names)}
 
-    dfun = lambda x: derived_quantities(_full_values(x, args))  # noqa: E731
-    xv = jnp.asarray(vals_scaled)
-    d_val = np.asarray(dfun(xv))
-    d_jac = np.asarray(jax.jacfwd(dfun)(xv))
+    d_val, d_jac = (np.asarray(x) for x in atmos_jax.persistent_call(_derived_jacobian, jnp.asarray(vals_scaled), args))
     d_std = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", d_jac, cov_scaled, d_jac), 0.0, None))
     derived = {k: (float(d_val[i]), float(d_std[i])) for i, k in enumerate(DERIVED_NAMES)}
     exposure_std = None
