@@ -34,7 +34,7 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import FitArgs, LSQSolution, residuals
+from ._least_squares import FitArgs, LSQSolution, make_solver, residuals
 from ._observation import Observation
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
@@ -97,14 +97,10 @@ def stack_args(items: list[FitArgs]) -> FitArgs:
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
 
 
-def _make_solver(name: str, rtol: float, atol: float):
-    if name == "lm":
-        return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    if name == "dogleg":
-        return optx.Dogleg(rtol=rtol, atol=atol)
-    if name == "gauss-newton":
-        return optx.GaussNewton(rtol=rtol, atol=atol)
-    raise InputError(f"solver {name!r} is not available for batch fits", f"use one of {', '.join(BATCH_SOLVERS)}")
+def _batch_solver(name: str, rtol: float, atol: float):
+    if name not in BATCH_SOLVERS:
+        raise InputError(f"solver {name!r} is not available for batch fits", f"use one of {', '.join(BATCH_SOLVERS)}")
+    return make_solver(name, rtol, atol)
 
 
 def _solve_one(theta0, args, solver, max_steps):
@@ -152,7 +148,7 @@ def solve_batch(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 1
     """
     if not jax.config.jax_enable_x64:
         raise RuntimeError("fitting needs float64: call jax.config.update('jax_enable_x64', True) first")
-    opt = _make_solver(solver, rtol, atol)
+    opt = _batch_solver(solver, rtol, atol)
     theta0 = jnp.asarray(np.asarray(theta0, float))
     n_items = theta0.shape[0]
     n_dev = n_batch_devices()

@@ -43,7 +43,7 @@ from ._observation import Observation
 from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonical_values
 
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
-           "result_message", "LSQSolution", "make_args", "params_from_theta", "whitened_residuals",
+           "result_message", "LSQSolution", "make_args", "make_solver", "params_from_theta", "whitened_residuals",
            "robust_transform", "aod_residuals", "SITE_NAMES"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
@@ -234,7 +234,8 @@ def result_message(result) -> str:
     return f"failed: {first[:1].lower()}{first[1:]}" if first else "failed: the solver reported an error"
 
 
-def _make_solver(name: str, rtol: float, atol: float):
+def make_solver(name: str, rtol: float, atol: float):
+    """The optimistix solver of a name in ``SOLVERS`` (``InputError`` for another name)."""
     if name == "lm":
         return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
     if name == "dogleg":
@@ -295,7 +296,7 @@ def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rt
     """
     if not jax.config.jax_enable_x64:
         raise RuntimeError("fitting needs float64: call jax.config.update('jax_enable_x64', True) first")
-    opt = _make_solver(solver, rtol, atol)
+    opt = make_solver(solver, rtol, atol)
     candidates = [np.asarray(theta0, float)] + ([np.asarray(s, float) for s in starts] if starts is not None else [])
     best, costs, total_steps = None, [], 0
     for t0 in candidates:
