@@ -29,8 +29,8 @@ Example:
     >>> import jax.numpy as jnp
     >>> def scaled(x, factor):
     ...     return x * factor
-    >>> persistent_call(scaled, jnp.arange(3.0), 2.0)
-    Array([0., 2., 4.], dtype=float32)
+    >>> [float(x) for x in persistent_call(scaled, jnp.arange(3.0), 2.0)]
+    [0.0, 2.0, 4.0]
 """
 
 from __future__ import annotations
