@@ -26,7 +26,7 @@ import numpy as np
 
 from ._errors import InputError
 
-__all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256"]
+__all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256", "read_text_lines"]
 
 
 @contextlib.contextmanager
@@ -87,3 +87,15 @@ def file_sha256(path) -> str:
     except OSError as e:
         raise InputError(f"cannot read {path}: {e.strerror or e}", "check the path and permissions") from None
     return h.hexdigest()
+
+
+def read_text_lines(path, what: str, fix: str = "check the path") -> tuple[pathlib.Path, list]:
+    """(path, lines) of a text file read as latin-1 (AERONET downloads); one-line ``InputError`` when it
+    is missing (``fix``: the remedy named) or unreadable."""
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise InputError(f"{what} file {p} does not exist", fix)
+    try:
+        return p, p.read_text(encoding="latin-1").splitlines()
+    except OSError as e:
+        raise InputError(f"cannot read {what} file {p.name}: {e.strerror or e}", "check the path") from None

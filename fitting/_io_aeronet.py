@@ -38,6 +38,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from ._errors import InputError
+from ._files import read_text_lines
 from ._solar_position import parse_time_utc, solar_positions
 
 __all__ = ["AeronetSite", "AeronetScan", "AeronetSequence", "AeronetInversion", "read_aeronet_sky",
@@ -203,13 +204,7 @@ def _time(date: str, tm: str, p: pathlib.Path, lineno: int) -> datetime:
 
 
 def _read_lines(path, what: str) -> tuple[pathlib.Path, list]:
-    p = pathlib.Path(path)
-    if not p.is_file():
-        raise InputError(f"{what} file {p} does not exist", "check the path")
-    try:
-        lines = p.read_text(encoding="latin-1").splitlines()
-    except OSError as e:
-        raise InputError(f"cannot read {what} file {p.name}: {e.strerror or e}", "check the path") from None
+    p, lines = read_text_lines(path, what)
     if len(lines) < 4:
         raise InputError(f"{what} file {p.name} has {len(lines)} lines, fewer than its 4 header lines",
                          "give a complete AERONET V2 download")

@@ -32,6 +32,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from ._errors import InputError
+from ._files import read_text_lines
 from ._solar_position import parse_time_utc
 
 __all__ = ["DirectSunAOD", "DirectSunMatch", "read_direct_sun", "find_direct_sun", "DIRECT_SUN_SUFFIXES",
@@ -112,13 +113,7 @@ def read_direct_sun(path) -> DirectSunAOD:
     Raises:
         InputError: missing file, no ``Date(`` column header, no AOD column, no data row.
     """
-    p = pathlib.Path(path)
-    if not p.is_file():
-        raise InputError(f"direct-sun file {p} does not exist", "check the path (--direct FILE)")
-    try:
-        lines = p.read_text(encoding="latin-1").splitlines()
-    except OSError as e:
-        raise InputError(f"cannot read direct-sun file {p.name}: {e.strerror or e}", "check the path") from None
+    p, lines = read_text_lines(path, "direct-sun", "check the path (--direct FILE)")
     head_i = next((i for i, ln in enumerate(lines[:20]) if ln.strip().lower().startswith("date(")), None)
     if head_i is None:
         raise InputError(f"direct-sun file {p.name} has no column header (a line starting 'Date(')",
