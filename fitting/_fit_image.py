@@ -231,8 +231,9 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     # forward-scattering sky than the default may need a costlier configuration: then the fit is repeated
     mdl2, choice2, refit = rechoose_at_estimates(base, scene_facts, mdl, choice, res.params(), ms_mode,
                                                  where="of the fitted samples")
-    notes = [n for n in notes if n != choice["note"]] + [choice2["note"]]
+    def swapped(seq):  # the choice's note replaced by the re-judged one, in place
+        return [choice2["note"] if n == choice["note"] else n for n in seq]
+
     if not refit:
-        return dataclasses.replace(res, model_choice=choice2, notes=tuple(choice2["note"] if n == choice["note"] else n
-                                                                          for n in res.notes))
-    return fit(mdl2, choice2, notes, {n: res.estimates[n] for n in free}, 0)
+        return dataclasses.replace(res, model_choice=choice2, notes=tuple(swapped(res.notes)))
+    return fit(mdl2, choice2, swapped(notes), {n: res.estimates[n] for n in free}, 0)
