@@ -28,6 +28,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_skyview": ("build_skyview", "render_skyview", "skyview_radiance", "SkyViewTable",),
     "_camera": ("camera_from_dict", "CAMERA_FIELDS", "CAMERA_MODELS", "fisheye_defaults",),
     "_camera_frame": ("rotation_from_yaw_pitch_roll",),
+    "_camera_response": ("CameraResponse",),
     "_camera_models": ("EquirectangularCamera", "FisheyeEquidistantCamera", "KannalaBrandtCamera", "PinholeCamera",),
     "_coefficients": ("air_refractive_index_minus_one", "angular_scattering_coefficient", "bodhaine_rayleigh_optical_depth", "concentration_from_turbidity", "k_curve", "king_factor", "mie_coefficient", "mie_unit_factor", "rayleigh_angular_coefficient", "rayleigh_coefficient", "rayleigh_sea_level_coefficient", "turbidity_from_concentration",),
     "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "DOBSON_UNIT", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
@@ -73,6 +74,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._skyview import build_skyview, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401
     from ._camera import camera_from_dict, CAMERA_FIELDS, CAMERA_MODELS, fisheye_defaults  # noqa: F401
     from ._camera_frame import rotation_from_yaw_pitch_roll  # noqa: F401
+    from ._camera_response import CameraResponse  # noqa: F401
     from ._camera_models import EquirectangularCamera, FisheyeEquidistantCamera, KannalaBrandtCamera, PinholeCamera  # noqa: F401
     from ._coefficients import air_refractive_index_minus_one, angular_scattering_coefficient, bodhaine_rayleigh_optical_depth, concentration_from_turbidity, k_curve, king_factor, mie_coefficient, mie_unit_factor, rayleigh_angular_coefficient, rayleigh_coefficient, rayleigh_sea_level_coefficient, turbidity_from_concentration  # noqa: F401
     from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, DOBSON_UNIT, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401

@@ -33,6 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 from jaxtyping import Float
 
+from ._camera_response import CameraResponse
 from ._constants import DOBSON_UNIT
 
 __all__ = [
@@ -297,8 +298,10 @@ def available_cameras() -> tuple[str, ...]:
 
 
 @functools.lru_cache(maxsize=None)
-def _camera_fine(camera: str) -> np.ndarray:
-    """A camera's RGB sensitivities, linearly interpolated to the 1 nm grid (0 outside)."""
+def _camera_fine(camera) -> np.ndarray:
+    """A camera's RGB sensitivities (a colour-science name or a ``CameraResponse``) on the 1 nm grid (0 outside)."""
+    if isinstance(camera, CameraResponse):
+        return camera.on_grid(_fine_grid())
     import colour
 
     if camera not in colour.MSDS_CAMERA_SENSITIVITIES:
@@ -382,8 +385,9 @@ def color_weights(
             D65 white, ``M_XYZ->sRGB @ XYZ``, no transfer function; values may be
             negative for saturated colours), or ``"camera"`` (raw R, G, B of the
             sensitivity set named by ``camera``, see :func:`available_cameras`).
-        camera: colour-science camera name, required for ``output="camera"``,
-            e.g. ``"Nikon 5100 (NPL)"``; zero sensitivity outside its table.
+        camera: colour-science camera name, e.g. ``"Nikon 5100 (NPL)"``, or a
+            :class:`~atmos_jax.CameraResponse` (measured QE curves), required for
+            ``output="camera"``; zero sensitivity outside its table.
         solar: the illuminant ``E_sun``: ``"flat"`` (equal-energy; colours are
             then those of ``L`` itself) or ``"astm-g173"`` (the AM0 spectrum, so
             colours are those of the absolute radiance ``L * E_sun``, up to a

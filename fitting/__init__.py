@@ -33,6 +33,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_io_aeronet": ("find_sequence", "load_aeronet_sequences"),
     "_io_direct_sun": ("DirectSunAOD", "find_direct_sun", "read_direct_sun"),
     "_io_image": ("image_shape", "read_image", "read_mask", "validate_image"),
+    "_io_raw": ("bin_mosaic", "read_mosaic_array", "read_raw_mosaic", "RawMosaic"),
+    "_camera_response": ("read_camera_response",),
+    "_sky_frames": ("merge_bracket", "read_sky_frame"),
     "_io_kider": ("DEFAULT_WAVELENGTHS_NM", "kider_to_csv", "read_kider_scan"),
     "_io_spectra": ("read_direct_beam_csv", "read_sky_spectra_csv"),
     "_model_choice": ("auto_model", "model_from_name"),
@@ -78,6 +81,9 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._io_aeronet import find_sequence, load_aeronet_sequences  # noqa: F401
     from ._io_direct_sun import DirectSunAOD, find_direct_sun, read_direct_sun  # noqa: F401
     from ._io_image import image_shape, read_image, read_mask, validate_image  # noqa: F401
+    from ._io_raw import RawMosaic, bin_mosaic, read_mosaic_array, read_raw_mosaic  # noqa: F401
+    from ._camera_response import read_camera_response  # noqa: F401
+    from ._sky_frames import merge_bracket, read_sky_frame  # noqa: F401
     from ._io_kider import DEFAULT_WAVELENGTHS_NM, kider_to_csv, read_kider_scan  # noqa: F401
     from ._io_spectra import read_direct_beam_csv, read_sky_spectra_csv  # noqa: F401
     from ._model_choice import auto_model, model_from_name  # noqa: F401

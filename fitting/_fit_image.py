@@ -29,12 +29,13 @@ import numpy as np
 from ._errors import InputError
 from ._files import file_sha256
 from ._fit import DEFAULT_FREE_IMAGE, WHY_FIXED_IMAGE, WHY_FIXED_IMAGE_G, fit_observation, require_float64
-from ._io_image import SkyImage, read_image, read_mask, validate_image
+from ._io_image import SkyImage, read_mask, validate_image
 from ._model_choice import auto_model, image_model, is_auto, rechoose_at_estimates, with_multiple_scattering
 from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, image_observation
 from ._parameters import parse_free
 from ._result import FitResult, ImageFit
 from ._scene import Scene, load_scene
+from ._sky_frames import read_sky_frame
 from ._ssa import apply_ssa
 
 __all__ = ["ImageInputs", "load_image_inputs", "fit_image", "default_free_image", "min_scattering_angle_deg",
@@ -107,7 +108,11 @@ def load_image_inputs(image, scene=None, *, overrides=None, mask=None) -> ImageI
     if sc.camera is None:
         raise InputError("no camera geometry is given for the image",
                          "add a \"camera\" block to the scene file, or give --camera and its flags")
-    img = image if isinstance(image, SkyImage) else read_image(image, encoding=sc.color_encoding)
+    frame_inputs = {}
+    if isinstance(image, SkyImage):
+        img = image
+    else:  # RGB files as before; RAW files, Bayer mosaics and brackets binned (sc's camera then for the binned frame)
+        img, sc, frame_inputs = read_sky_frame(image, sc)
     try:
         camera = atmos_jax.camera_from_dict(sc.camera)
     except ValueError as e:
@@ -117,6 +122,7 @@ def load_image_inputs(image, scene=None, *, overrides=None, mask=None) -> ImageI
         raise InputError(f"the camera is {camera.width}x{camera.height} but the image is {w}x{h}",
                          "give the camera width/height of the image actually fitted")
     inputs = {str(img.path): img.sha256} if getattr(img, "path", None) else {}
+    inputs.update(frame_inputs)
     user_mask = None
     if isinstance(mask, np.ndarray):
         user_mask = mask.astype(bool)

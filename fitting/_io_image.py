@@ -228,7 +228,14 @@ def _transparent(arr: np.ndarray, spec) -> np.ndarray:
 
 
 def image_shape(path) -> tuple[int, int]:
-    """(height, width) of an image file from its header only (no pixels decoded); InputError like ``read_image``."""
+    """(height, width) of an image file from its header only (no pixels decoded); InputError like ``read_image``.
+
+    Camera RAW files and ``.npy`` / ``.mat`` mosaics give their sensor's size (before 2x2 binning).
+    """
+    from ._io_raw import RAW_EXTENSIONS, mosaic_shape
+
+    if pathlib.Path(path).suffix.lower() in RAW_EXTENSIONS + (".npy", ".mat"):
+        return mosaic_shape(path)
     inp = _open_input(_check_path(path, "image"), "image")
     try:
         spec = inp.spec()

@@ -25,46 +25,19 @@ from datetime import datetime
 from typing import Any
 
 from ._errors import InputError
+from ._scene_color import COLOR_SPACES, color_to_dict, parse_color, resolve_color_paths
+from ._scene_keys import refuse_unknown_keys
 from ._solar_position import parse_time_utc, solar_position
 
 __all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS", "refuse_unknown_keys"]
 
-#: "model": the image's channels are the fit model's own (an ``atmos-render`` output; see ``_render_sidecar``)
-COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera", "model")
-ENCODINGS = ("linear", "srgb")
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
 _KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
-          "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm", "observer"}
+          "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm", "observer", "frames"}
 _OBSERVER_KEYS = {"altitude_m", "pressure_hpa"}
 _SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
 _SUN_TIME_KEYS = {"time", "latitude_deg", "longitude_deg", "altitude_m"}
 _SUN_KEYS = _SUN_ANGLE_KEYS | _SUN_TIME_KEYS | {"refraction"}
-_COLOR_KEYS = {"space", "encoding", "camera"}
-
-
-def refuse_unknown_keys(block: dict, known, where: str) -> dict:
-    """The ``_``-prefixed keys of ``block`` (comments, kept unread); InputError naming the first unknown key.
-
-    A misspelt key would otherwise be ignored silently (``"masks"`` for ``"mask"``), so every key
-    is either known or a comment starting with ``_``; the error suggests the nearest known name.
-
-    Example:
-        >>> refuse_unknown_keys({"mask": "m.png", "_note": "cloudy"}, {"mask"}, "scene")
-        {'_note': 'cloudy'}
-    """
-    import difflib
-
-    comments = {}
-    for key, value in block.items():
-        if str(key).startswith("_"):
-            comments[key] = value
-        elif key not in known:
-            near = difflib.get_close_matches(str(key), sorted(known), n=1, cutoff=0.5)
-            hint = f"did you mean {near[0]!r}? " if near else ""
-            raise InputError(f"{where}: unknown key {key!r}",
-                             f"{hint}known keys: {', '.join(sorted(known))}; prefix a comment with '_' "
-                             "(e.g. \"_note\") to keep it unread")
-    return comments
 
 
 @dataclass
@@ -89,8 +62,10 @@ class Scene:
         ``atmos_jax._camera.camera_from_dict``.
     color_space : str
         ``linear-srgb`` (default), ``srgb``, ``xyz`` or ``camera``.
-    color_camera : str or None
-        colour-science spectral-sensitivity name, for ``color_space == "camera"``.
+    color_camera : str, atmos_jax.CameraResponse or None
+        colour-science spectral-sensitivity name or measured QE curves, for ``color_space == "camera"``.
+    sensor : dict or None
+        Raw sensor settings (``color.cfa``, levels, ``frames``; ``fitting._scene_color``), None for RGB images.
     color_encoding : {"linear", "srgb", None}
         Transfer function of stored values; None = the reader's default
         (linear for float files, sRGB for 8/16-bit ones; ``srgb`` space -> "srgb").
@@ -125,7 +100,8 @@ class Scene:
     pressure_hpa: float | None = None
     camera: dict | None = None
     color_space: str = "linear-srgb"
-    color_camera: str | None = None
+    color_camera: object = None
+    sensor: dict | None = None
     color_encoding: str | None = None
     mask: pathlib.Path | None = None
     calibrated: bool = False
@@ -154,8 +130,7 @@ class Scene:
             "sun": {"zenith_deg": self.sun_zenith_deg, "azimuth_deg": self.sun_azimuth_deg,
                     "source": self.sun_source},
             "camera": self.camera,
-            "color": {"space": self.color_space, "camera": self.color_camera,
-                      "encoding": self.color_encoding},
+            "color": color_to_dict(self), "sensor": self.sensor,
             "mask": str(self.mask) if self.mask is not None else None,
             "calibrated": self.calibrated, "radiance_units": self.radiance_units,
             "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
@@ -304,40 +279,6 @@ def _sun(raw: dict, scene: Scene, where: str) -> None:
     scene.sun_zenith_deg, scene.sun_azimuth_deg = float(z), float(a) % 360.0
 
 
-def _color(raw: dict, scene: Scene, where: str) -> None:
-    color = raw.get("color", {})
-    if isinstance(color, str):
-        color = {"space": color}
-    if not isinstance(color, dict):
-        raise InputError(f'{where}: "color" must be an object', 'write "color": {"space": "linear-srgb"}')
-    space = color.get("space", "linear-srgb")
-    if space not in COLOR_SPACES:
-        raise InputError(f"{where}: unknown colour space {space!r}",
-                         f"use one of {', '.join(COLOR_SPACES)}")
-    enc = color.get("encoding")
-    if enc is not None and enc not in ENCODINGS:
-        raise InputError(f"{where}: unknown colour encoding {enc!r}", "use linear or srgb")
-    if space == "srgb" and enc is None:
-        enc = "srgb"
-    cam = color.get("camera")
-    if space == "camera":
-        if not isinstance(cam, str) or not cam:
-            raise InputError(f'{where}: colour space "camera" needs color.camera naming a spectral-sensitivity set',
-                             'add e.g. "camera": "Nikon 5100 (NPL)" (a key of colour.MSDS_CAMERA_SENSITIVITIES)')
-        import colour  # lazy: heavy import, only for this check
-
-        known = list(colour.MSDS_CAMERA_SENSITIVITIES.keys())
-        if cam not in known:
-            import difflib
-            near = difflib.get_close_matches(cam, known, n=3, cutoff=0.3)
-            raise InputError(f"{where}: camera sensitivities {cam!r} are not known to colour-science",
-                             f"use one of {', '.join(near or known[:5])}, ... (colour.MSDS_CAMERA_SENSITIVITIES)")
-    comments = refuse_unknown_keys(color, _COLOR_KEYS, f"{where}: color")
-    if comments:
-        scene.extra["color"] = comments
-    scene.color_space, scene.color_encoding, scene.color_camera = space, enc, cam
-
-
 def load_scene(path=None, overrides: dict | None = None) -> Scene:
     """Read, merge and validate a scene file.
 
@@ -379,6 +320,7 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
             v = base.get(key)
             if isinstance(v, str) and v and not (key == "toa_spectrum" and v == "transmittance"):
                 base[key] = str((folder / v))
+        resolve_color_paths(base, folder)
     if overrides is not None and not isinstance(overrides, dict):
         raise InputError("scene overrides must be a dict with the scene file's structure",
                          'pass e.g. {"sun": {"zenith_deg": 40, "azimuth_deg": 180}}')
@@ -410,7 +352,7 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
                              'add "model": one of pinhole, fisheye-equidistant, equirectangular, '
                              "fisheye-kannala-brandt")
         scene.camera = copy.deepcopy(cam)
-    _color(raw, scene, where)
+    parse_color(raw, scene, where)
 
     mask = raw.get("mask")
     if mask is not None:
