@@ -10,6 +10,8 @@ Keys (``docs/scene-format.md``):
   reading order, top-left first): the image file holds a raw Bayer mosaic; ``color.black_level``
   (one number or four, per cell position in reading order) and ``color.white_level`` in the file's
   stored units (DN); ``color.mat_key``: the array's name in a ``.mat`` file;
+* ``color.flat_field`` (a file: the relative response of the fitted frame) or ``color.vignetting``
+  (``{"coefficients": [a1, ..], "radius_px": R, "center_px": [cx, cy]}``, ``V = 1 + a1 (r/R)^2 + ...``);
 * ``frames``: an exposure bracket, ``[{"file": .., "exposure_s": .., "gain": .. | "iso": ..,
   "f_number": ..}, ...]``, merged into one linear image (``fitting._sky_frames``).
 
@@ -35,14 +37,19 @@ COLOR_SPACES = ("linear-srgb", "srgb", "xyz", "camera", "model")
 ENCODINGS = ("linear", "srgb")
 #: Bayer colour-filter-array patterns: the 2x2 cell's colours in reading order (top-left, top-right, ...)
 CFA_PATTERNS = ("RGGB", "BGGR", "GRBG", "GBRG")
-_COLOR_KEYS = {"space", "encoding", "camera", "response", "cfa", "black_level", "white_level", "mat_key"}
+_COLOR_KEYS = {"space", "encoding", "camera", "response", "cfa", "black_level", "white_level", "mat_key",
+               "flat_field", "vignetting"}
+_VIGNETTING_KEYS = {"coefficients", "radius_px", "center_px"}
 _FRAME_KEYS = {"file", "exposure_s", "gain", "iso", "f_number"}
 
 
 def resolve_color_paths(base: dict, folder: pathlib.Path) -> None:
-    """Make ``color.response`` and ``frames[].file`` of a scene file's JSON absolute (relative to ``folder``)."""
+    """Make ``color.response``, ``color.flat_field`` and ``frames[].file`` of a scene file's JSON absolute
+    (relative to ``folder``)."""
     color = base.get("color")
     if isinstance(color, dict):
+        if isinstance(color.get("flat_field"), str) and color["flat_field"]:
+            color["flat_field"] = str(folder / color["flat_field"])
         resp = color.get("response")
         if isinstance(resp, str) and resp:
             color["response"] = str(folder / resp)
@@ -146,6 +153,36 @@ def _frames(frames, where: str) -> list[dict]:
     return out
 
 
+def _flat(color: dict, where: str) -> dict | None:
+    """``color.flat_field`` (a file) or ``color.vignetting`` (a radial polynomial): the relative response to divide by."""
+    ff, vig = color.get("flat_field"), color.get("vignetting")
+    if ff is not None and vig is not None:
+        raise InputError(f"{where}: color gives both flat_field and vignetting",
+                         "keep one: the measured flat field, or the radial polynomial")
+    if ff is not None:
+        if not isinstance(ff, str) or not ff:
+            raise InputError(f"{where}: color.flat_field must be a file name", '"flat_field": "flat.npy"')
+        return {"kind": "flat_field", "file": ff}
+    if vig is None:
+        return None
+    fix = ('give "vignetting": {"coefficients": [a1, a2, ...], "radius_px": R, "center_px": [cx, cy]}: '
+           "V = 1 + a1 (r/R)^2 + a2 (r/R)^4 + ..., in the fitted frame's pixels")
+    if not isinstance(vig, dict):
+        raise InputError(f"{where}: color.vignetting must be an object", fix)
+    refuse_unknown_keys(vig, _VIGNETTING_KEYS, f"{where}: color.vignetting")
+    coef = vig.get("coefficients")
+    if not isinstance(coef, list) or not 1 <= len(coef) <= 6 or any(
+            isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) for a in coef):
+        raise InputError(f"{where}: color.vignetting.coefficients must be 1 to 6 numbers", fix)
+    radius = _positive(vig.get("radius_px"), f"{where}: color.vignetting.radius_px", fix)
+    center = vig.get("center_px")
+    if center is not None and (not isinstance(center, list) or len(center) != 2 or any(
+            isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) for a in center)):
+        raise InputError(f"{where}: color.vignetting.center_px must be two numbers (column, row)", fix)
+    return {"kind": "vignetting", "coefficients": [float(a) for a in coef], "radius_px": radius,
+            "center_px": None if center is None else [float(a) for a in center]}
+
+
 def parse_color(raw: dict, scene, where: str) -> None:
     """Validate ``raw["color"]`` and ``raw["frames"]`` into ``scene`` (colour fields and ``scene.sensor``)."""
     color = raw.get("color", {})
@@ -185,6 +222,9 @@ def parse_color(raw: dict, scene, where: str) -> None:
     if sensor and enc == "srgb":
         raise InputError(f"{where}: a raw sensor image (cfa or frames) cannot be sRGB-encoded",
                          "drop color.encoding (raw values are linear)")
+    flat = _flat(color, where)
+    if flat:
+        sensor = dict(sensor, flat=flat)
     if comments:
         scene.extra["color"] = comments
     scene.color_space, scene.color_encoding, scene.color_camera = space, enc, cam

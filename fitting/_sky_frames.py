@@ -27,7 +27,7 @@ from ._files import file_sha256
 from ._io_image import SkyImage, read_image
 from ._io_raw import BinnedMosaic, RAW_EXTENSIONS, bin_mosaic, read_mosaic_array, read_raw_mosaic
 
-__all__ = ["read_sky_frame", "merge_bracket", "binned_camera", "BracketMerge", "UNDEREXPOSED_FRACTION",
+__all__ = ["read_sky_frame", "merge_bracket", "apply_flat", "binned_camera", "BracketMerge", "UNDEREXPOSED_FRACTION",
            "PIXEL_FIELDS"]
 
 #: a raw sample below this fraction of full scale is underexposed (dropped from a bracket merge)
@@ -152,6 +152,60 @@ def _exposure(frame: dict, meta: dict, at: str) -> tuple[float, float, dict]:
                                             if frame[k] is None and (meta.get(k) or (k == "gain" and meta.get("iso")))]}
 
 
+def apply_flat(img: SkyImage, flat: dict, inputs: dict) -> tuple[SkyImage, dict]:
+    """Divide an image by its relative response: a flat-field file or a radial vignetting polynomial.
+
+    ``flat`` is ``Scene.sensor["flat"]``: ``{"kind": "flat_field", "file": path}`` (an ``.npy`` array
+    (H, W) or (H, W, 3), or a linear RGB image, of the fitted frame's size; each channel divided by its
+    median over finite positive values, so only its shape matters to an uncalibrated fit) or
+    ``{"kind": "vignetting", "coefficients": [a1, ..], "radius_px": R, "center_px": [cx, cy] or None}``:
+    ``V = 1 + a1 rho^2 + a2 rho^4 + ...`` with ``rho = r / R``, r the distance (fitted-frame pixels,
+    continuous coordinates, pixel centres at +0.5) from the centre (default the image's). Pixels where
+    the response is below 0.05 or not finite are left out (``nonfinite``). Returns the image and facts.
+    """
+    h, w = img.shape
+    if flat["kind"] == "vignetting":
+        cx, cy = flat["center_px"] or (w / 2.0, h / 2.0)
+        cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        rho2 = ((cols - cx) ** 2 + (rows - cy) ** 2) / flat["radius_px"] ** 2
+        response = 1.0 + sum(a * rho2 ** (k + 1) for k, a in enumerate(flat["coefficients"]))
+        response = np.repeat(response[..., None], 3, axis=2)
+        facts = dict(flat)
+    else:
+        fp = pathlib.Path(flat["file"])
+        if fp.suffix.lower() == ".npy":
+            if not fp.is_file():
+                raise InputError(f"flat field {fp} does not exist", "check color.flat_field (relative to the scene file)")
+            try:
+                response = np.asarray(np.load(fp, allow_pickle=False), float)
+            except (ValueError, OSError) as e:
+                raise InputError(f"cannot read flat field {fp.name}: {' '.join(str(e).split())}",
+                                 "save it with numpy.save, (H, W) or (H, W, 3)") from None
+        else:
+            response = read_image(fp, encoding="linear").pixels
+        if response.ndim == 2:
+            response = np.repeat(response[..., None], 3, axis=2)
+        if response.ndim != 3 or response.shape != (h, w, 3):
+            raise InputError(f"flat field {fp.name} has the shape {response.shape} but the fitted frame is "
+                             f"{w}x{h} (x 3 channels)", "give the flat field of the fitted (binned) frame")
+        medians = []
+        for c in range(3):
+            good = response[..., c][np.isfinite(response[..., c]) & (response[..., c] > 0)]
+            if good.size == 0:
+                raise InputError(f"flat field {fp.name} has no positive value in channel {c}", "check the file")
+            medians.append(float(np.median(good)))
+        response = response / np.array(medians)
+        inputs[str(fp)] = file_sha256(fp)
+        facts = dict(flat, normalised_by_channel_medians=medians)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.all(np.isfinite(response) & (response >= 0.05), axis=2)
+    pixels = np.where(bad[..., None], 0.0, img.pixels / np.where(bad[..., None], 1.0, response))
+    ok = ~bad
+    facts.update(pixels_left_out=int(bad.sum()),
+                 response_range=[float(response[ok].min()), float(response[ok].max())] if ok.any() else None)
+    return dataclasses.replace(img, pixels=pixels, nonfinite=img.nonfinite | bad), facts
+
+
 def read_sky_frame(path, scene) -> tuple[SkyImage, object, dict]:
     """Read a photo fit's image as the scene describes it: ``(SkyImage, scene, {file: sha256})``.
 
@@ -164,9 +218,14 @@ def read_sky_frame(path, scene) -> tuple[SkyImage, object, dict]:
     for src in getattr(cam, "sources", ()):
         inputs[src] = file_sha256(src)
     sensor = dict(scene.sensor or {})
+    flat = sensor.pop("flat", None)
     p = pathlib.Path(path)
-    if not sensor and p.suffix.lower() not in RAW_EXTENSIONS:
-        return read_image(path, encoding=scene.color_encoding), scene, inputs
+    if not (sensor.get("cfa") or sensor.get("frames")) and p.suffix.lower() not in RAW_EXTENSIONS:
+        img = read_image(path, encoding=scene.color_encoding)
+        if flat is None:
+            return img, scene, inputs
+        img, flat_facts = apply_flat(img, flat, inputs)
+        return img, dataclasses.replace(scene, sensor={"flat": flat_facts}), inputs
     where = f"scene file {scene.path.name}" if scene.path else "the scene"
     frames = sensor.pop("frames", None)
     if frames:
@@ -203,6 +262,8 @@ def read_sky_frame(path, scene) -> tuple[SkyImage, object, dict]:
         img = _image(p, b.rgb, b.saturated.any(axis=2), facts)
         facts["saturated_pixels_per_channel"] = b.saturated.reshape(-1, 3).sum(axis=0).tolist()
         shape = b.sensor_shape
+    if flat is not None:
+        img, facts["flat"] = apply_flat(img, flat, inputs)
     camera, note = binned_camera(scene.camera, shape, where)
     facts.update(binning="2x2 (R, mean of the two G, B per CFA cell; no demosaicking)", camera=note,
                  values="(DN - black) / (white - black) per channel: linear, no white balance, tone curve or "
