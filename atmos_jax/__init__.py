@@ -23,6 +23,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_image_io": ("auto_exposure", "encode_srgb", "new_file_mode", "OutputExistsError", "write_atomic", "write_exr",
                   "write_png_srgb", "write_text_atomic",),
     "_multiple": ("multiple_scattering_radiance",),
+    "_mie": ("load_mie_table", "MieTable", "mie_legendre_moments", "mie_optics", "mie_phase", "MIE_TABLE_PATH", "representative_wavelength_nm",),
+    "_mie_build": ("build_mie_table", "chebyshev_lobatto_nodes", "DEFAULT_RADIUS_RANGE_UM", "DEFAULT_REFRACTIVE_INDEX",
+                   "DEFAULT_TABLE_WAVELENGTHS_NM", "DEFAULT_THETA_DEG", "DEFAULT_V_RANGE", "junge_mie_optics",),
     "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
     "_sos_tables": ("atmosphere_layers", "layer_altitudes", "MS_CONFIGS", "SOSConfig", "sos_config",),
     "_skyview": ("build_skyview", "render_skyview", "skyview_radiance", "SkyViewTable",),
@@ -69,6 +72,10 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._image_io import (auto_exposure, encode_srgb, new_file_mode, OutputExistsError, write_atomic,  # noqa: F401
                             write_exr, write_png_srgb, write_text_atomic)
     from ._multiple import multiple_scattering_radiance  # noqa: F401
+    from ._mie import load_mie_table, MieTable, mie_legendre_moments, mie_optics, mie_phase, MIE_TABLE_PATH, representative_wavelength_nm  # noqa: F401
+    from ._mie_build import (build_mie_table, chebyshev_lobatto_nodes, DEFAULT_RADIUS_RANGE_UM,  # noqa: F401
+                             DEFAULT_REFRACTIVE_INDEX, DEFAULT_TABLE_WAVELENGTHS_NM, DEFAULT_THETA_DEG,
+                             DEFAULT_V_RANGE, junge_mie_optics)
     from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401
     from ._sos_tables import atmosphere_layers, layer_altitudes, MS_CONFIGS, SOSConfig, sos_config  # noqa: F401
     from ._skyview import build_skyview, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401

@@ -13,6 +13,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._coefficients import mie_coefficient, rayleigh_sea_level_coefficient
+from ._mie import mie_phase, representative_wavelength_nm
 from ._constants import DOBSON_UNIT, EARTH_RADIUS_M
 from ._params import pressure_factor
 from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized
@@ -58,7 +59,10 @@ def phase_values(cos_theta: Float[ArrayLike, "..."], params, model):
     """(Rayleigh, aerosol) phase function values at scattering cosines ``cos_theta``, 1/sr.
 
     Rayleigh: eq. (1) (``rayleigh_phase="seed"``) or depolarized with ``p_n``;
-    aerosol: Henyey-Greenstein, eq. (2), or Cornette-Shanks with ``g``.
+    aerosol: Henyey-Greenstein, eq. (2), or Cornette-Shanks with ``g``, or (``"mie"``) the Junge
+    aerosol's Mie phase function at ``v`` (``atmos_jax._mie.mie_phase``), at one wavelength for all
+    bands: the geometric mean of ``model.band_wavelengths_nm`` (the callers take one aerosol phase
+    value per direction).
     """
     if model.rayleigh_phase == "seed":
         pr = rayleigh_phase(cos_theta)
@@ -66,6 +70,8 @@ def phase_values(cos_theta: Float[ArrayLike, "..."], params, model):
         pr = rayleigh_phase_depolarized(cos_theta, params.p_n)
     if model.aerosol_phase == "hg":
         pm = henyey_greenstein_phase(cos_theta, params.g)
+    elif model.aerosol_phase == "mie":
+        pm = mie_phase(cos_theta, params.v, representative_wavelength_nm(model.band_wavelengths_nm))
     else:
         pm = cornette_shanks_phase(cos_theta, params.g)
     return pr, pm

@@ -23,7 +23,7 @@ SPECTRAL_MODES = ("rgb", "spectrum", "xyz", "linear-srgb", "camera")
 _CHOICES = {
     "rayleigh": ("physical", "seed"),
     "rayleigh_phase": ("depolarized", "seed"),
-    "aerosol_phase": ("hg", "cornette-shanks"),
+    "aerosol_phase": ("hg", "cornette-shanks", "mie"),
     "density": ("exponential", "constant"),
     "geometry": ("spherical", "plane-parallel"),
     "integration": ("quadrature", "closed-form"),
@@ -40,7 +40,14 @@ class Model:
     Attributes:
         rayleigh: ``"physical"`` (Bodhaine et al. 1999) or ``"seed"`` constants (eq. 7).
         rayleigh_phase: ``"depolarized"`` (p_n shapes the phase) or ``"seed"`` (eq. 1).
-        aerosol_phase: ``"hg"`` (eq. 2) or ``"cornette-shanks"``.
+        aerosol_phase: ``"hg"`` (eq. 2), ``"cornette-shanks"`` (both shaped by ``Params.g``) or
+            ``"mie"``: the Junge aerosol's Mie phase function and Legendre moments from the shipped
+            table (``atmos_jax._mie``; r = 0.03-10 um, m = 1.45 - 0.005i), interpolated in
+            ``Params.v``, so v shapes the aureole as well as the spectral slope and ``g`` is unused.
+            Only the phase function changes: extinction stays eq. (12) with K(lambda) and ``c``,
+            and the albedo ``Params.aerosol_ssa``, so ``c``, AOD(lambda) and alpha mean the same
+            in every mode. Single scattering takes the phase at one wavelength for all bands
+            (their geometric mean, ``representative_wavelength_nm``), the SOS each band's moments.
         density: ``"exponential"`` profiles or ``"constant"`` layers (the seed's eq. 15 world).
         geometry: ``"spherical"`` shell (Earth radius) or ``"plane-parallel"``.
         integration: ``"quadrature"`` along the view ray, or ``"closed-form"``
@@ -78,7 +85,7 @@ class Model:
 
     rayleigh: Literal["physical", "seed"] = "physical"
     rayleigh_phase: Literal["depolarized", "seed"] = "depolarized"
-    aerosol_phase: Literal["hg", "cornette-shanks"] = "hg"
+    aerosol_phase: Literal["hg", "cornette-shanks", "mie"] = "hg"
     density: Literal["exponential", "constant"] = "exponential"
     geometry: Literal["spherical", "plane-parallel"] = "spherical"
     integration: Literal["quadrature", "closed-form"] = "quadrature"

@@ -22,6 +22,7 @@ from ._constants import EARTH_RADIUS_M
 from ._numerics import safe_div, safe_sqrt
 from ._optical import chapman_function
 from ._params import G_MAX, G_MIN
+from ._mie import mie_legendre_moments
 from ._phase import cornette_shanks_phase
 from ._sos import diffuse_radiance_layered
 from ._sos_tables import atmosphere_layers, sos_config
@@ -32,8 +33,11 @@ __all__ = ["multiple_scattering_radiance"]
 def _aerosol_moments(params, model, n_terms: int, dtype):
     """Aerosol Legendre moments ``chi_0 .. chi_L`` (L + 1,): HG ``g^l``; Cornette-Shanks by quadrature.
 
-    ``g`` is clipped to ``[G_MIN, G_MAX]`` (dimensionless) first.
+    ``g`` is clipped to ``[G_MIN, G_MAX]`` (dimensionless) first. ``"mie"``: the table's moments
+    at ``v``, per band of ``model.band_wavelengths_nm`` (B, L + 1) (``atmos_jax._mie``).
     """
+    if model.aerosol_phase == "mie":
+        return mie_legendre_moments(jnp.asarray(params.v, dtype), tuple(model.band_wavelengths_nm), n_terms)
     g = jnp.asarray(params.g, dtype)
     g = jnp.where(g > G_MAX, G_MAX, jnp.where(g < G_MIN, G_MIN, g))  # full derivative at the bounds (clip halves it)
     if model.aerosol_phase == "hg":
