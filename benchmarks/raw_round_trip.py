@@ -122,6 +122,35 @@ def run(sensor: int, seed: int) -> dict:
     return out
 
 
+def read_timing(repeats: int = 3) -> dict:
+    """Seconds and peak memory of ``fitting.load_image_inputs`` on a 24-megapixel (6000 x 4000) 14-bit RGGB
+    ``.npy`` mosaic with a full-sensor fisheye camera: read, bin 2x2, saturation, camera scaling, checks.
+    (No real camera RAW file is at hand: LibRaw's own decode time comes on top for CR2/NEF/ARW files.)"""
+    import resource
+
+    import numpy as np
+
+    import fitting
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(tmp)
+        rng = np.random.default_rng(0)
+        np.save(folder / "big.npy", rng.integers(512, 16383, (4000, 6000), dtype=np.uint16))
+        cam = {"model": "fisheye-equidistant", "width": 6000, "height": 4000, "cx": 3000.0, "cy": 2000.0,
+               "radius_px": 2000.0}
+        (folder / "scene.json").write_text(json.dumps({"sun": SUN, "camera": cam, "color": {
+            "space": "linear-srgb", "cfa": "RGGB", "black_level": 512, "white_level": 16383}}))
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            inputs = fitting.load_image_inputs(folder / "big.npy", folder / "scene.json")
+            times.append(time.perf_counter() - t0)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"sensor": [4000, 6000], "binned": list(inputs.image.shape), "seconds": times,
+            "peak_rss_mib": peak, "rss_before_mib": before}
+
+
 def write_markdown(r: dict, path: pathlib.Path) -> None:
     t = r["truth"]
     lines = [
@@ -148,7 +177,21 @@ def main(argv=None) -> int:
     ap.add_argument("--sensor", type=int, default=192, help="sensor width = height in pixels (even)")
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "results" / "raw_round_trip.md")
+    ap.add_argument("--read-timing", action="store_true",
+                    help="only time reading a 24-megapixel mosaic (writes raw_read_timing.md beside --out)")
     a = ap.parse_args(argv)
+    if a.read_timing:
+        t = read_timing()
+        text = ("# Reading a 24-megapixel Bayer mosaic\n\n`python -m benchmarks.raw_round_trip --read-timing`: "
+                "`fitting.load_image_inputs` on a 6000 x 4000 uint16 RGGB `.npy` mosaic (read, 2x2 binning to "
+                f"{t['binned'][1]} x {t['binned'][0]}, per-channel saturation, camera scaling, checks): "
+                f"{', '.join(f'{x:.2f}' for x in t['seconds'])} s (3 calls in one process; the first includes importing "
+                "jax and atmos_jax and building the camera); peak RSS {t['peak_rss_mib']:.0f} MiB "
+                f"(process before: {t['rss_before_mib']:.0f} MiB). Target: under 2 s. A camera RAW file adds LibRaw's "
+                "decode (not measured here: no RAW file at hand).\n")
+        a.out.with_name("raw_read_timing.md").write_text(text)
+        print(text)
+        return 0
     r = run(a.sensor, a.seed)
     print(json.dumps(r, indent=1, default=str))
     write_markdown(r, a.out)

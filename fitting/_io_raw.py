@@ -248,20 +248,26 @@ def bin_mosaic(mosaic: RawMosaic) -> BinnedMosaic:
     """
     v = mosaic.values
     h2, w2 = v.shape[0] // 2, v.shape[1] // 2
-    rgb = np.zeros((h2, w2, 3))
-    sat = np.zeros((h2, w2, 3), bool)
+    sums = [None, None, None]  # per channel, contiguous (h2, w2) float64: one pass per CFA position
+    sat = [None, None, None]
     count = np.zeros(3)
     black_sum = np.zeros(3)
     for (a, b), c in np.ndenumerate(mosaic.colors):
         s = v[a:2 * h2:2, b:2 * w2:2]
-        sat[..., c] |= s >= mosaic.white_level[c]
-        rgb[..., c] += s - mosaic.black_level[a, b]
+        clipped = s >= mosaic.white_level[c]
+        sat[c] = clipped if sat[c] is None else (sat[c] | clipped)
+        sums[c] = s.astype(np.float64) if sums[c] is None else np.add(sums[c], s, out=sums[c])
         count[c] += 1
         black_sum[c] += mosaic.black_level[a, b]
     if not np.all(count > 0):
         raise InputError(f"the CFA cell {mosaic.facts.get('cfa')} lacks a colour", "give a Bayer pattern with R, G and B")
-    black_mean = black_sum / count
-    rgb /= (count * (mosaic.white_level - black_mean))[None, None, :]
+    scale = 1.0 / (count * (mosaic.white_level - black_sum / count))
+    offset = black_sum * scale  # (sum - black_sum) / (count (white - black_mean))
+    rgb = np.empty((h2, w2, 3))
+    for c in range(3):
+        np.multiply(sums[c], scale[c], out=rgb[..., c])
+        rgb[..., c] -= offset[c]
+    sat = np.stack(sat, axis=2)
     return BinnedMosaic(rgb, sat, (int(v.shape[0]), int(v.shape[1])))
 
 

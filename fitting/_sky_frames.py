@@ -131,8 +131,10 @@ def _read_binned(path, sensor: dict) -> tuple[BinnedMosaic, dict, dict]:
 
 def _image(path, rgb, saturated, facts: dict) -> SkyImage:
     p = pathlib.Path(path)
-    nonfinite = ~np.all(np.isfinite(rgb), axis=2)  # a bracket's pixels without a usable frame
-    rgb = np.where(nonfinite[..., None], 0.0, rgb)
+    nonfinite = np.isnan(rgb).any(axis=2) if rgb.dtype.kind == "f" and np.isnan(rgb.sum()) else (
+        np.zeros(rgb.shape[:2], bool))  # a bracket's pixels without a usable frame (or NaN in a float mosaic)
+    if nonfinite.any():
+        rgb = np.where(nonfinite[..., None], 0.0, rgb)
     return SkyImage(pixels=rgb, saturated=saturated, nonfinite=nonfinite, bit_depth=64,
                     is_float=True, format=facts.get("reader", "raw"), encoding="linear", path=p,
                     sha256=file_sha256(p), attributes={})
