@@ -107,6 +107,14 @@ def _open_raw(p: pathlib.Path):
                          "check that the file is a complete camera RAW file (copy it again from the card)") from None
 
 
+def _timestamp(value) -> float | None:
+    """LibRaw's capture time as Unix seconds (rawpy gives a datetime, older versions a number); None if unset."""
+    if hasattr(value, "year") and value.year <= 1970:  # LibRaw's "unset" is the epoch
+        return None
+    t = value.timestamp() if hasattr(value, "timestamp") else float(value or 0.0)
+    return t if t > 0 else None
+
+
 def read_raw_mosaic(path) -> tuple[RawMosaic, dict]:
     """A camera RAW file's visible Bayer mosaic with LibRaw's black and white levels, and its metadata.
 
@@ -142,7 +150,7 @@ def read_raw_mosaic(path) -> tuple[RawMosaic, dict]:
             source = "camera_white_level_per_channel"
         other = raw.other
         meta = {"exposure_s": float(other.shutter_speed) or None, "iso": float(other.iso_speed) or None,
-                "f_number": float(other.aperture) or None, "timestamp": float(other.timestamp) or None}
+                "f_number": float(other.aperture) or None, "timestamp": _timestamp(other.timestamp)}
     facts = {"reader": "rawpy (LibRaw)", "cfa": "".join(letters.ravel()), "black_level_dn": black.ravel().tolist(),
              "black_level_source": "LibRaw black_level_per_channel", "white_level_dn": white.tolist(),
              "white_level_source": f"LibRaw {source}", "sensor_shape": list(values.shape), "metadata": meta}

@@ -2,8 +2,11 @@
 
 What is exercised: the mosaic readers and binning fully (every CFA pattern, per-position black levels,
 per-channel white levels and saturation, camera scaling, the photo-fit reader with its one-line errors);
-rawpy's real LibRaw on a file it must refuse; the RAW path's level, pattern and metadata handling on a
-stand-in ``rawpy`` module (a real camera RAW file cannot be written here).
+rawpy's real LibRaw on a minimal uncompressed DNG written here (pattern, per-position black levels,
+white level, exposure metadata, values, saturation, through the photo reader) and on a file it must
+refuse; LibRaw's per-channel white levels (``camera_white_level_per_channel``, which the DNG does not
+set) and a GBRG pattern on a stand-in ``rawpy`` module. Not exercised: a real camera's compressed RAW
+formats (CR2/CR3, NEF, ARW: LibRaw's own decoders) and their metadata.
 """
 
 import json
@@ -248,3 +251,79 @@ def test_a_24_megapixel_mosaic_bins_quickly_and_in_float64(tmp_path):
     took = time.perf_counter() - t0
     assert b.rgb.shape == (2000, 3000, 3) and b.rgb.dtype == np.float64
     assert took < 10.0  # generous: a shared 2-core VM; the benchmark records the real figure
+
+
+def _write_dng(path, mosaic, cfa=(0, 1, 1, 2), black=(64, 66, 62, 64), white=4095, exposure=(1, 250),
+               fnumber=(8, 1)):
+    """A minimal uncompressed CFA DNG (one IFD, 16-bit samples): the tags LibRaw needs, nothing more."""
+    import struct
+
+    h, w = mosaic.shape
+    data = np.ascontiguousarray(mosaic.astype("<u2")).tobytes()
+    fmt = {1: "B", 3: "H", 4: "I", 5: "II", 10: "ii"}
+    entries = []
+
+    def add(tag, typ, values):
+        if typ == 2:
+            b = values.encode() + b"\0"
+        elif typ in (5, 10):
+            b = b"".join(struct.pack("<" + fmt[typ], *v) for v in values)
+        else:
+            b = struct.pack("<" + fmt[typ] * len(values), *values)
+        entries.append((tag, typ, len(b) if typ == 2 else len(values), b))
+
+    add(254, 4, [0]); add(256, 4, [w]); add(257, 4, [h]); add(258, 3, [16]); add(259, 3, [1])  # noqa: E702
+    add(262, 3, [32803]); add(271, 2, "Test"); add(272, 2, "Synthetic"); add(273, 4, [0])  # noqa: E702
+    add(274, 3, [1]); add(277, 3, [1]); add(278, 4, [h]); add(279, 4, [len(data)]); add(284, 3, [1])  # noqa: E702
+    add(33421, 3, [2, 2]); add(33422, 1, list(cfa)); add(33434, 5, [exposure]); add(33437, 5, [fnumber])  # noqa: E702
+    add(50706, 1, [1, 4, 0, 0]); add(50708, 2, "Synthetic"); add(50713, 3, [2, 2])  # noqa: E702
+    add(50714, 4, list(black)); add(50717, 4, [white]); add(50778, 3, [21])  # noqa: E702
+    add(50721, 10, [(1, 1), (0, 1), (0, 1), (0, 1), (1, 1), (0, 1), (0, 1), (0, 1), (1, 1)])
+    entries.sort()
+    extra_off = 8 + 2 + 12 * len(entries) + 4
+    extra, packed = b"", []
+    for tag, typ, count, b in entries:
+        if len(b) <= 4:
+            packed.append((tag, typ, count, b.ljust(4, b"\0")))
+        else:
+            packed.append((tag, typ, count, struct.pack("<I", extra_off + len(extra))))
+            extra += b + (b"\0" if len(b) % 2 else b"")
+    strip = extra_off + len(extra)
+    out = bytearray(b"II" + struct.pack("<HI", 42, 8) + struct.pack("<H", len(entries)))
+    for tag, typ, count, val in packed:
+        out += struct.pack("<HHI", tag, typ, count) + (struct.pack("<I", strip) if tag == 273 else val)
+    path.write_bytes(bytes(out + struct.pack("<I", 0) + extra + data))
+
+
+def test_rawpy_reads_a_dng_written_here_to_linear_values_with_its_levels_and_saturation(tmp_path):
+    pytest.importorskip("rawpy")
+    rgb, g2 = _levels(seed=5)  # 6 x 8 binned: LibRaw wants at least ~22 px a side, so tile it 4 x 4
+    rgb, g2 = np.tile(rgb, (4, 4, 1)), np.tile(g2, (4, 4))
+    black = (64, 66, 62, 60)  # R, G, G2, B positions of the RGGB cell
+    mos = np.zeros((2 * rgb.shape[0], 2 * rgb.shape[1]))
+    mos[0::2, 0::2], mos[0::2, 1::2] = rgb[..., 0] + black[0], rgb[..., 1] + black[1]
+    mos[1::2, 0::2], mos[1::2, 1::2] = g2 + black[2], rgb[..., 2] + black[3]
+    mos = np.round(mos)
+    mos[0, 0] = 4095  # R of the first cell clips
+    _write_dng(tmp_path / "sky.dng", mos, black=black)
+    m, meta = read_raw_mosaic(tmp_path / "sky.dng")
+    assert m.facts["cfa"] == "RGGB" and m.black_level.tolist() == [[64, 66], [62, 60]]
+    assert m.white_level.tolist() == [4095, 4095, 4095] and meta["exposure_s"] == pytest.approx(1 / 250)
+    assert meta["f_number"] == 8.0 and meta["iso"] is None
+    np.testing.assert_array_equal(m.values, mos.astype(np.uint16))  # the visible area, unrotated
+    # through the photo reader, with a full-sensor camera: binned, levels applied, saturation per channel
+    h, w = mos.shape
+    scene = _scene_file(tmp_path, _fisheye(w, h), {"space": "linear-srgb"})
+    inputs = load_image_inputs(tmp_path / "sky.dng", scene)
+    px = inputs.image.pixels
+    want_g = 0.5 * ((mos[0::2, 1::2] - 66) + (mos[1::2, 0::2] - 62)) / (4095 - 64)
+    np.testing.assert_allclose(px[..., 1], want_g, rtol=1e-12)
+    np.testing.assert_allclose(px[1:, 1:, 0], (mos[2::2, 2::2] - 64) / (4095 - 64), rtol=1e-12)
+    np.testing.assert_allclose(px[..., 2], (mos[1::2, 1::2] - 60) / (4095 - 60), rtol=1e-12)
+    assert inputs.image.saturated.sum() == 1 and inputs.image.saturated[0, 0] and not inputs.usable[0, 0]
+    sensor = inputs.scene.sensor
+    assert sensor["reader"] == "rawpy (LibRaw)" and sensor["saturated_pixels_per_channel"] == [1, 0, 0]
+    assert sensor["metadata"]["exposure_s"] == pytest.approx(1 / 250) and inputs.camera.width == w // 2
+    with pytest.raises(InputError, match="drop them: LibRaw reads"):
+        load_image_inputs(tmp_path / "sky.dng", _scene_file(tmp_path, _fisheye(w, h), {"cfa": "RGGB",
+                                                                                        "black_level": 64}))
