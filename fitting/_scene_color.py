@@ -12,6 +12,7 @@ Keys (``docs/scene-format.md``):
   stored units (DN); ``color.mat_key``: the array's name in a ``.mat`` file;
 * ``color.flat_field`` (a file: the relative response of the fitted frame) or ``color.vignetting``
   (``{"coefficients": [a1, ..], "radius_px": R, "center_px": [cx, cy]}``, ``V = 1 + a1 (r/R)^2 + ...``);
+* ``color.saturation_halo_px``: pixels within this many (fitted-frame) pixels of a saturated one are dropped;
 * ``frames``: an exposure bracket, ``[{"file": .., "exposure_s": .., "gain": .. | "iso": ..,
   "f_number": ..}, ...]``, merged into one linear image (``fitting._sky_frames``).
 
@@ -38,7 +39,7 @@ ENCODINGS = ("linear", "srgb")
 #: Bayer colour-filter-array patterns: the 2x2 cell's colours in reading order (top-left, top-right, ...)
 CFA_PATTERNS = ("RGGB", "BGGR", "GRBG", "GBRG")
 _COLOR_KEYS = {"space", "encoding", "camera", "response", "cfa", "black_level", "white_level", "mat_key",
-               "flat_field", "vignetting"}
+               "flat_field", "vignetting", "saturation_halo_px"}
 _VIGNETTING_KEYS = {"coefficients", "radius_px", "center_px"}
 _FRAME_KEYS = {"file", "exposure_s", "gain", "iso", "f_number"}
 
@@ -225,6 +226,13 @@ def parse_color(raw: dict, scene, where: str) -> None:
     flat = _flat(color, where)
     if flat:
         sensor = dict(sensor, flat=flat)
+    halo = color.get("saturation_halo_px")
+    if halo is not None:
+        if isinstance(halo, bool) or not isinstance(halo, int) or not 0 <= halo <= 50:
+            raise InputError(f"{where}: color.saturation_halo_px is {json.dumps(halo)}, not an integer in 0 ... 50",
+                             "give the halo (blooming, glare) to drop around saturated pixels, in fitted-frame pixels")
+        if halo:
+            sensor = dict(sensor, saturation_halo_px=halo)
     if comments:
         scene.extra["color"] = comments
     scene.color_space, scene.color_encoding, scene.color_camera = space, enc, cam

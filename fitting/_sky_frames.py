@@ -27,7 +27,7 @@ from ._files import file_sha256
 from ._io_image import SkyImage, read_image
 from ._io_raw import BinnedMosaic, RAW_EXTENSIONS, bin_mosaic, read_mosaic_array, read_raw_mosaic
 
-__all__ = ["read_sky_frame", "merge_bracket", "apply_flat", "binned_camera", "BracketMerge", "UNDEREXPOSED_FRACTION",
+__all__ = ["read_sky_frame", "merge_bracket", "apply_flat", "saturation_halo", "binned_camera", "BracketMerge", "UNDEREXPOSED_FRACTION",
            "PIXEL_FIELDS"]
 
 #: a raw sample below this fraction of full scale is underexposed (dropped from a bracket merge)
@@ -154,6 +154,24 @@ def _exposure(frame: dict, meta: dict, at: str) -> tuple[float, float, dict]:
                                             if frame[k] is None and (meta.get(k) or (k == "gain" and meta.get("iso")))]}
 
 
+def saturation_halo(img: SkyImage, grow_px: int) -> tuple[SkyImage, dict]:
+    """Mark as saturated every pixel within ``grow_px`` pixels (a square: Chebyshev distance) of a saturated
+    one: blooming and glare around a clipped sun or cloud edge. Returns the image and facts."""
+    sat = np.asarray(img.saturated, bool)
+    grown = sat.copy()
+    for axis in (0, 1):  # separable max filter
+        src, grown = grown, grown.copy()
+        for k in range(1, grow_px + 1):
+            if axis == 0:
+                grown[k:] |= src[:-k]
+                grown[:-k] |= src[k:]
+            else:
+                grown[:, k:] |= src[:, :-k]
+                grown[:, :-k] |= src[:, k:]
+    facts = {"grow_px": int(grow_px), "saturated_pixels": int(sat.sum()), "pixels_added": int((grown & ~sat).sum())}
+    return dataclasses.replace(img, saturated=grown), facts
+
+
 def apply_flat(img: SkyImage, flat: dict, inputs: dict) -> tuple[SkyImage, dict]:
     """Divide an image by its relative response: a flat-field file or a radial vignetting polynomial.
 
@@ -221,13 +239,18 @@ def read_sky_frame(path, scene) -> tuple[SkyImage, object, dict]:
         inputs[src] = file_sha256(src)
     sensor = dict(scene.sensor or {})
     flat = sensor.pop("flat", None)
+    halo = sensor.pop("saturation_halo_px", 0)
     p = pathlib.Path(path)
     if not (sensor.get("cfa") or sensor.get("frames")) and p.suffix.lower() not in RAW_EXTENSIONS:
         img = read_image(path, encoding=scene.color_encoding)
-        if flat is None:
+        if flat is None and not halo:
             return img, scene, inputs
-        img, flat_facts = apply_flat(img, flat, inputs)
-        return img, dataclasses.replace(scene, sensor={"flat": flat_facts}), inputs
+        facts = {}
+        if flat is not None:
+            img, facts["flat"] = apply_flat(img, flat, inputs)
+        if halo:
+            img, facts["saturation_halo"] = saturation_halo(img, halo)
+        return img, dataclasses.replace(scene, sensor=facts), inputs
     where = f"scene file {scene.path.name}" if scene.path else "the scene"
     frames = sensor.pop("frames", None)
     if frames:
@@ -266,6 +289,8 @@ def read_sky_frame(path, scene) -> tuple[SkyImage, object, dict]:
         shape = b.sensor_shape
     if flat is not None:
         img, facts["flat"] = apply_flat(img, flat, inputs)
+    if halo:
+        img, facts["saturation_halo"] = saturation_halo(img, halo)
     camera, note = binned_camera(scene.camera, shape, where)
     facts.update(binning="2x2 (R, mean of the two G, B per CFA cell; no demosaicking)", camera=note,
                  values="(DN - black) / (white - black) per channel: linear, no white balance, tone curve or "

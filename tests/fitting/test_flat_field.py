@@ -64,3 +64,19 @@ def test_bad_flat_fields_are_one_line(tmp_path, color, words):
     with pytest.raises(InputError, match=words) as e:
         load_image_inputs(tmp_path / "sky.exr", _scene(tmp_path, color))
     assert "\n" not in str(e.value)
+
+
+def test_a_saturation_halo_drops_the_neighbours_of_clipped_pixels(tmp_path):
+    sky = np.full((H, W, 3), 0.3)
+    sky[10, 12] = 1.0  # clipped in a 16-bit PNG written linear
+    import OpenImageIO as oiio
+
+    out = oiio.ImageOutput.create(str(tmp_path / "sky.png"))
+    out.open(str(tmp_path / "sky.png"), oiio.ImageSpec(W, H, 3, oiio.UINT16))
+    out.write_image(np.round(sky * 65535).astype(np.uint16))
+    out.close()
+    inputs = load_image_inputs(tmp_path / "sky.png", _scene(tmp_path, {"encoding": "linear", "saturation_halo_px": 2}))
+    assert inputs.image.saturated.sum() == 25 and inputs.image.saturated[8:13, 10:15].all()
+    assert inputs.scene.sensor["saturation_halo"] == {"grow_px": 2, "saturated_pixels": 1, "pixels_added": 24}
+    with pytest.raises(InputError, match="not an integer in 0 ... 50"):
+        load_image_inputs(tmp_path / "sky.png", _scene(tmp_path, {"saturation_halo_px": 2.5}))
