@@ -36,6 +36,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_io_raw": ("bin_mosaic", "read_mosaic_array", "read_raw_mosaic", "RawMosaic"),
     "_camera_response": ("read_camera_response",),
     "_sky_frames": ("merge_bracket", "read_sky_frame"),
+    "_masks": ("sky_masks", "write_mask_images", "without_masked"),
     "_io_kider": ("DEFAULT_WAVELENGTHS_NM", "kider_to_csv", "read_kider_scan"),
     "_io_spectra": ("read_direct_beam_csv", "read_sky_spectra_csv"),
     "_model_choice": ("auto_model", "model_from_name"),
@@ -84,6 +85,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._io_raw import RawMosaic, bin_mosaic, read_mosaic_array, read_raw_mosaic  # noqa: F401
     from ._camera_response import read_camera_response  # noqa: F401
     from ._sky_frames import merge_bracket, read_sky_frame  # noqa: F401
+    from ._masks import sky_masks, without_masked, write_mask_images  # noqa: F401
     from ._io_kider import DEFAULT_WAVELENGTHS_NM, kider_to_csv, read_kider_scan  # noqa: F401
     from ._io_spectra import read_direct_beam_csv, read_sky_spectra_csv  # noqa: F401
     from ._model_choice import auto_model, model_from_name  # noqa: F401
