@@ -134,20 +134,22 @@ def _load_or_export(fn, dynamic, static, key: str, folder: pathlib.Path, compile
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     path = folder / f"{key}.bin"
     exported = None
+    specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=getattr(x, "weak_type", False)) for x in leaves]
     if path.exists():
         try:
             exported = jax.export.deserialize(bytearray(path.read_bytes()))
         except Exception:  # a damaged or foreign file: export again and overwrite it
             exported = None
     if exported is None:
-        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=getattr(x, "weak_type", False)) for x in leaves]
         exported = _export(_flat_program(fn, static, treedef), specs)
         try:
             _write_atomic(path, bytes(exported.serialize()))
         except OSError:  # a read-only cache: the program still runs, it is just not kept
             pass
     single = len(exported.out_avals) == 1
-    call = jax.jit(exported.call, compiler_options=compiler_options)
+    # compiled ahead of time for these shapes: a jit of ``exported.call`` would compile again when the
+    # inputs' placement differs (an exported program's outputs are committed to a device, fresh arrays are not)
+    call = jax.jit(exported.call, compiler_options=compiler_options).lower(*specs).compile()
     return call, single
 
 

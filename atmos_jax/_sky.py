@@ -22,7 +22,7 @@ from ._numerics import float_array
 from ._optical import optical_length_to_top_plane_parallel, optical_length_to_top_quadrature, optical_length_to_top_spherical
 from ._params import Params
 
-__all__ = ["sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance"]
+__all__ = ["sky_radiance", "sky_radiance_scans", "multiple_scattering_scans", "sky_spectral_radiance", "transmittance"]
 
 
 def sky_spectral_radiance(
@@ -164,23 +164,50 @@ def sky_radiance_scans(
         (2, 3)
     """
     view_dirs = float_array(view_dirs)
-    dtype = view_dirs.dtype
-    sun_dirs = jnp.asarray(sun_dirs, dtype)
-    sun_index = jnp.asarray(sun_index)
     single = model.replace(multiple_scattering="none")
+    sun_dirs = jnp.asarray(sun_dirs, view_dirs.dtype)
+    sun_index = jnp.asarray(sun_index)
     spec = sky_spectral_radiance(view_dirs, sun_dirs[sun_index], params, single)
+    out = to_channels(spec, model)
     if model.multiple_scattering != "none":
-        p = params.astype(dtype)
-        wavelength_m = band_wavelengths_m(model, dtype)
-        v = view_dirs
+        out = out + multiple_scattering_scans(view_dirs, sun_dirs, sun_index, params, model)
+    return out
 
-        def per_sun(sun_dir):
-            cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
-            return multiple_scattering_radiance(v[:, 2], cos_t, sun_dir[2], p, model, wavelength_m)
 
-        ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
-        spec = spec + ms[sun_index, jnp.arange(v.shape[0])]
-    return to_channels(spec, model)
+def multiple_scattering_scans(
+    view_dirs: Float[ArrayLike, "P 3"],
+    sun_dirs: Float[ArrayLike, "U 3"],
+    sun_index: Int[ArrayLike, " P"],
+    params: Params,
+    model: Model = Model(),
+) -> Float[Array, "P C"]:
+    """The multiple-scattered part of :func:`sky_radiance_scans` alone, in output channels (1/sr units as it).
+
+    ``sky_radiance_scans(..., model) = sky_radiance(..., model.replace(multiple_scattering="none"))
+    + multiple_scattering_scans(..., model)`` (the channel weights are linear). The field is solved once
+    per distinct sun. Zero for ``multiple_scattering="none"``; >= 0 otherwise.
+
+    Example:
+        >>> from atmos_jax import Params, sun_direction
+        >>> ms = multiple_scattering_scans(jnp.array([[0.0, 0.0, 1.0]]), sun_direction(40.0, 180.0)[None],
+        ...                                jnp.array([0]), Params(), Model(multiple_scattering="sos-fast"))
+        >>> ms.shape, bool(ms.min() > 0)
+        ((1, 3), True)
+    """
+    v = float_array(view_dirs)
+    dtype = v.dtype
+    wavelength_m = band_wavelengths_m(model, dtype)
+    if model.multiple_scattering == "none":
+        return to_channels(jnp.zeros((v.shape[0], wavelength_m.shape[0]), dtype), model)
+    sun_dirs = jnp.asarray(sun_dirs, dtype)
+    p = params.astype(dtype)
+
+    def per_sun(sun_dir):
+        cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+        return multiple_scattering_radiance(v[:, 2], cos_t, sun_dir[2], p, model, wavelength_m)
+
+    ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
+    return to_channels(ms[jnp.asarray(sun_index), jnp.arange(v.shape[0])], model)
 
 
 def transmittance(

@@ -92,13 +92,15 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     theta0 = fp.theta_from_values(start_all)
     starts = fp.random_starts(multistart, seed=1) if multistart else None
     sol = solve(args, theta0, solver, max_steps=max_steps, starts=starts)
+    args = sol.fit_args  # with multiple scattering: carries its expansion at the estimates (exact there)
     notes = list(notes)
     if reweight and sol.success:
         # Weights from the noisy data bias the fit (downward fluctuations weigh more); re-solve once with
         # sigma from the fitted values. Same shapes: the compiled solver is reused.
         obs = _reweighted(obs, sol.theta, args, noise)
-        args = make_args(obs, fp, model, fixed_all)
+        args = make_args(obs, fp, model, fixed_all).with_ms_linear(args.ms_linear)
         sol = solve(args, sol.theta, solver, max_steps=max_steps)
+        args = sol.fit_args
         notes.append("noise sigma recomputed from the fitted values and the fit repeated once "
                      "(weights from noisy data would bias the exposure)")
     diag = diagnose(args, sol.theta, sol.cost, sigma_calibrated=info.sigma_calibrated, status=sol.status)

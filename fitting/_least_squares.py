@@ -44,7 +44,8 @@ from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonic
 
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
            "result_message", "LSQSolution", "make_args", "make_solver", "params_from_theta", "whitened_residuals",
-           "robust_transform", "aod_residuals", "SITE_NAMES"]
+           "robust_transform", "aod_residuals", "SITE_NAMES", "MSLinearization", "ms_linearization",
+           "multiple_scattering_rows", "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
 #: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
@@ -66,6 +67,8 @@ class FitArgs(eqx.Module):
         site: (2,) the observer's ``SITE_NAMES``: altitude above sea level (m) and surface pressure (hPa).
         free: :class:`~fitting._parameters.FreeParameters` (static).
         model: ``atmos_jax.Model`` (static).
+        ms_linear: None (the model evaluated whole), or a :class:`MSLinearization`: the multiple-scattering
+            part of the model values replaced by its first-order expansion (what :func:`solve` iterates on).
     """
 
     obs: Observation
@@ -75,12 +78,33 @@ class FitArgs(eqx.Module):
     site: Float[Array, "2"]
     free: FreeParameters = eqx.field(static=True)
     model: object = eqx.field(static=True)  # atmos_jax.Model
+    ms_linear: "MSLinearization | None" = None
+
+    def with_ms_linear(self, lin: "MSLinearization | None") -> "FitArgs":
+        """The same data with ``ms_linear`` replaced (None: the whole model)."""
+        return dataclasses.replace(self, ms_linear=lin)
 
     def fixed_dict(self) -> dict:
         """{name: fixed value} of ``PARAMETER_ORDER`` and the site's ``SITE_NAMES`` (traced arrays inside jit)."""
         out = {n: self.fixed[i] for i, n in enumerate(PARAMETER_ORDER)}
         out.update({n: self.site[i] for i, n in enumerate(SITE_NAMES)})
         return out
+
+
+class MSLinearization(eqx.Module):
+    """The multiple-scattering part of the model values to first order about ``theta``.
+
+    ``ms(t) ~ value + jacobian^T (t - theta)`` (clamped at 0), in the model's units before
+    ``Observation.scale`` (``atmos_jax.multiple_scattering_scans`` per row). Exact at ``t = theta``,
+    values and derivatives.
+
+    Attributes:
+        theta: (n,) the expansion point; value: (N, C); jacobian: (n, N, C) d value / d theta.
+    """
+
+    theta: Float[Array, " n"]
+    value: Float[Array, "N C"]
+    jacobian: Float[Array, "n N C"]
 
 
 def make_args(obs: Observation, free: FreeParameters, model, fixed: dict) -> FitArgs:
@@ -128,9 +152,29 @@ def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array,
     model = args.model
     dirs = args.obs.view_dirs
     if model.multiple_scattering != "none":
-        # the multiple-scattering field is solved once per distinct sun, not per row
-        rad = atmos_jax.sky_radiance_scans(dirs, args.suns, args.sun_index, params, model)
-        return rad * args.obs.scale
+        if args.ms_linear is None:
+            # the multiple-scattering field is solved once per distinct sun, not per row
+            rad = atmos_jax.sky_radiance_scans(dirs, args.suns, args.sun_index, params, model)
+            return rad * args.obs.scale
+        lin = args.ms_linear
+        ms = jnp.maximum(lin.value + jnp.tensordot(theta - lin.theta, lin.jacobian, axes=1), 0.0)
+        return _single_scattering_rows(params, args, model.replace(multiple_scattering="none")) + ms * args.obs.scale
+    return _single_scattering_rows(params, args, model)
+
+
+def multiple_scattering_rows(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, "N C"]:
+    """The multiple-scattered part of :func:`predicted_radiance` per row, before ``Observation.scale``."""
+    import atmos_jax
+
+    return atmos_jax.multiple_scattering_scans(args.obs.view_dirs, args.suns, args.sun_index,
+                                               params_from_theta(theta, args), args.model)
+
+
+def _single_scattering_rows(params, args: FitArgs, model):
+    """``scale * sky_radiance`` per row for a model without multiple scattering (chunks of rows)."""
+    import atmos_jax
+
+    dirs = args.obs.view_dirs
     one_sun = args.suns.shape[0] == 1
     n = dirs.shape[0]
     if n <= _CHUNK_ROWS:
@@ -262,8 +306,72 @@ def _solve_arrays(theta0, args, solver, max_steps):
     return value, jax.tree_util.tree_leaves(result)[0], steps, cost
 
 
+def _ms_update_arrays(theta, args):
+    """At theta: the multiple-scattering part and its Jacobian (one forward pass with n tangents), the whole
+    model's cost there, and how far ``args.ms_linear`` was off there (2-norm of the change of the residual
+    vector when it is replaced by the new expansion)."""
+    eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
+    value, jac = jax.vmap(lambda d: jax.jvp(lambda t: multiple_scattering_rows(t, args), (theta,), (d,)),
+                          out_axes=(None, 0))(eye)
+    r_new = residuals(theta, args.with_ms_linear(MSLinearization(theta, value, jac)))
+    r_old = residuals(theta, args)
+    return value, jac, 0.5 * jnp.sum(r_new * r_new), jnp.sqrt(jnp.sum((r_new - r_old) ** 2))
+
+
+def ms_linearization(theta, args: FitArgs):
+    """:class:`MSLinearization` of ``args``' model at ``theta`` (a compiled program, kept across processes
+    when a compilation cache is set); ``(expansion, whole-model cost at theta, gap)``, the gap being the
+    residual change that replacing ``args.ms_linear`` by it makes (meaningless when ``args`` has none)."""
+    theta = jnp.asarray(theta, args.fixed.dtype)
+    if args.ms_linear is None:  # same program structure as every later update: a zero expansion
+        shape = args.obs.observed.shape
+        args = args.with_ms_linear(MSLinearization(theta, jnp.zeros(shape, theta.dtype),
+                                                   jnp.zeros((theta.shape[0],) + shape, theta.dtype)))
+    value, jac, cost, gap = atmos_jax.persistent_call(_ms_update_arrays, theta, args)
+    return MSLinearization(theta, value, jac), float(cost), float(gap)
+
+
+#: outer iterations of the multiple-scattering expansion: each solves the problem with the expansion
+#: about the last estimates, then expands again there
+MS_MAX_ITERATIONS = 8
+#: the outer iterations stop once re-expanding changes the whitened residual vector by at most this
+#: (2-norm): the estimates then lie within about 1e-2 standard errors of the whole model's optimum
+MS_GAP_TOLERANCE = 1e-2
+
 #: the structure of an ``optx.RESULTS`` member: one integer leaf (its code)
 _RESULT_TREE = jax.tree_util.tree_structure(optx.RESULTS.successful)
+_MAX_STEPS_CODE = jax.tree_util.tree_leaves(optx.RESULTS.nonlinear_max_steps_reached)[0]
+
+
+def _solve_from(theta0: np.ndarray, args: FitArgs, opt, max_steps: int):
+    """One start -> (theta, result code, steps, cost, the args solved).
+
+    Without multiple scattering: one solve. With it, the single-scattered part stays exact inside the
+    solver and the multiple-scattered part (smooth, 5-40 % of the sky) enters through its first-order
+    expansion :class:`MSLinearization`, re-expanded at each solution until the expansion no longer moves
+    the residuals (``MS_GAP_TOLERANCE``). At that fixed point the values and the Jacobian are the whole
+    model's, so the optimum is the whole model's; the solver's program holds no multiple-scattering
+    solve (its compile is that of the single-scattering fit) and the field is solved once per outer step,
+    not once per solver step. The returned args carry the expansion at the returned theta.
+    """
+    if args.model.multiple_scattering == "none":
+        value, code, steps, cost = atmos_jax.persistent_call(_solve_arrays, jnp.asarray(theta0), args, opt, max_steps)
+        return np.asarray(value), code, int(steps), float(cost), args
+    lin = args.ms_linear
+    if lin is None or not np.array_equal(np.asarray(lin.theta), theta0):
+        lin, _, _ = ms_linearization(theta0, args)
+    theta, total_steps, code = theta0, 0, _MAX_STEPS_CODE
+    for _ in range(MS_MAX_ITERATIONS):
+        solved = args.with_ms_linear(lin)
+        value, code, steps, _ = atmos_jax.persistent_call(_solve_arrays, jnp.asarray(theta), solved, opt, max_steps)
+        total_steps += int(steps)
+        lin, cost, gap = ms_linearization(value, solved)
+        theta = np.asarray(value)
+        if not np.isfinite(cost) or gap <= MS_GAP_TOLERANCE:
+            break
+    else:
+        code = _MAX_STEPS_CODE  # the expansion still moved the residuals after the last outer step
+    return theta, code, total_steps, cost, args.with_ms_linear(lin)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -277,6 +385,7 @@ class LSQSolution:
     cost: float
     n_starts: int = 1
     start_costs: tuple = ()
+    fit_args: object = None  # the FitArgs solved (with a multiple-scattering expansion at theta, if any)
 
     @property
     def success(self) -> bool:
@@ -302,14 +411,13 @@ def solve(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 100, rt
     for t0 in candidates:
         # one compile per args structure; with a compilation cache set (the CLI) the traced program is
         # kept on disk too, so a second process on a same-shaped scene does not trace it again
-        value, code, steps, cost = atmos_jax.persistent_call(_solve_arrays, jnp.asarray(t0), args, opt,
-                                                             int(max_steps))
+        value, code, steps, cost, solved = _solve_from(t0, args, opt, int(max_steps))
         result = jax.tree_util.tree_unflatten(_RESULT_TREE, [code])
-        cost = float(cost)
         costs.append(cost)
-        total_steps += int(steps)
+        total_steps += steps
         if np.isfinite(cost) and (best is None or cost < best[3]):
-            best = (np.asarray(value), result, int(steps), cost)
+            best = (value, result, steps, cost, solved)
     if best is None:
-        return LSQSolution(np.asarray(candidates[0]), None, total_steps, float("nan"), len(candidates), tuple(costs))
-    return LSQSolution(best[0], best[1], total_steps, best[3], len(candidates), tuple(costs))
+        return LSQSolution(np.asarray(candidates[0]), None, total_steps, float("nan"), len(candidates), tuple(costs),
+                           args)
+    return LSQSolution(best[0], best[1], total_steps, best[3], len(candidates), tuple(costs), best[4])

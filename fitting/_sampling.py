@@ -48,7 +48,7 @@ def sample_posterior(result: FitResult, *, n_walkers: int = 32, n_steps: int = 1
     Raises ``SamplingInterrupted`` (a ``KeyboardInterrupt``) after saving every completed step.
     """
     require_float64()
-    args = result.fit_args
+    args = result.fit_args.with_ms_linear(None)  # the whole model (no expansion about the estimates)
     d = result.diagnostics
     scale2 = d.reduced_chi2 if d.covariance_scaled else 1.0
     fp = args.free
