@@ -46,7 +46,8 @@ def _worker_setup(cache: str | None) -> None:
         try:
             os.makedirs(cache, exist_ok=True)
             jax.config.update("jax_compilation_cache_dir", cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+            # every program, also the many small ones (dozens, ~0.1 s each to compile, ms to read back)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         except (OSError, AttributeError):
             pass
 
