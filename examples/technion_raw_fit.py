@@ -5,7 +5,7 @@ our own fit of the AERONET almucantar taken in the same minutes.
 Usage:
     python examples/technion_raw_fit.py [OUT_DIR] [--src ../shared/data/external/technion-allsky-image]
         [--alm ../shared/data/external/aeronet-technion-haifa/data/aeronet/2016_10/161001_161031_Technion_Haifa_IL.alm]
-        [--no-aeronet] [--ir-cut NM]
+        [--no-aeronet] [--ir-cut NM] [--sky-masks]
 
 What it does (every step a documented command or API call):
 
@@ -25,6 +25,9 @@ What it does (every step a documented command or API call):
    of 11:26:51-11:32:34 UTC (no direct-sun file of October 2016 is in the shared data: sky radiances only).
 5. ``OUT/comparison.md``: AOD(500), AOD(550), alpha(440/870) of both, and the targets of issue 11
    (AOD(500) within 0.05, alpha within 0.3).
+
+``--sky-masks`` fits once more with the clouds and occluders that ``fitting.sky_masks`` finds against the
+first fit's clear sky removed (mask PNGs and result.json in ``OUT/camera_fit_masked``).
 
 ``--ir-cut NM`` multiplies the datasheet curves (sensor only, 400-1046 nm) by an ideal IR-cut edge at NM
 (40 nm wide): IDS colour cameras are usually fitted with an IR-cut filter (not verified for this unit),
@@ -115,12 +118,34 @@ def _aods(result: dict) -> dict:
             "free": result.get("free"), "warnings": result["diagnostics"].get("warnings", [])}
 
 
+def refit_with_sky_masks(mat, scene, folder: pathlib.Path) -> dict:
+    """Fit, mask clouds and occluders against the fitted clear sky, write the masks, fit again (API calls)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import fitting
+
+    inputs = fitting.load_image_inputs(mat, scene)
+    first = fitting.fit_image(inputs)
+    masks = fitting.sky_masks(first, inputs.usable)
+    fitting.write_mask_images(masks, folder)
+    second = fitting.fit_image(fitting.without_masked(inputs, masks))
+    d = second.to_dict()
+    d["observation"]["sky_masks"] = masks["facts"]
+    fitting.write_json(folder / "result.json", d)
+    print(f"sky masks: {masks['facts']}; wrote {folder / 'result.json'}")
+    return _aods(d)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out_dir", nargs="?", default="technion_out")
     ap.add_argument("--src", default=str(haifa.DEFAULT_SRC), help="the technion-allsky-image folder")
     ap.add_argument("--alm", default=str(DEFAULT_ALM), help="the AERONET almucantar file of October 2016")
     ap.add_argument("--no-aeronet", action="store_true", help="fit the camera frame only")
+    ap.add_argument("--sky-masks", action="store_true",
+                    help="after the camera fit, mask clouds and occluders against its fitted clear sky "
+                         "(fitting.sky_masks; PNGs in OUT/camera_fit_masked) and fit again")
     ap.add_argument("--ir-cut", type=float, default=None, metavar="NM",
                     help="multiply the datasheet QE curves by an ideal IR-cut filter edge at NM (a hypothesis test)")
     a = ap.parse_args(argv)
@@ -135,6 +160,8 @@ def main(argv=None) -> int:
         return rc
     label = "camera (RAW, datasheet QE)" if a.ir_cut is None else f"camera (RAW, QE x IR-cut at {a.ir_cut:g} nm)"
     rows = {label: _aods(json.loads((out / "camera_fit" / "result.json").read_text()))}
+    if a.sky_masks:
+        rows[label + ", cloud/occluder masked"] = refit_with_sky_masks(mat, scene, out / "camera_fit_masked")
     if not a.no_aeronet:
         rc = atmos_fit(["aeronet", a.alm, "--time", ALM_TIME, "--out", str(out / "aeronet_fit"), "--force"])
         if rc != 0:
@@ -144,10 +171,13 @@ def main(argv=None) -> int:
     for name, r in rows.items():
         lines.append(f"| {name} | {r['aod500']:.3f} | {r['aod550']:.3f} +- {r['aod550_std']:.3f} | "
                      f"{r['alpha']:.2f} +- {r['alpha_std']:.2f} | {r['reduced_chi2']:.2f} | {r['status']} |")
-    if len(rows) == 2:
-        cam, alm = rows.values()
-        lines += ["", f"AOD(500) difference {cam['aod500'] - alm['aod500']:+.3f} (target within 0.05); alpha difference "
-                      f"{cam['alpha'] - alm['alpha']:+.2f} (target within 0.3)."]
+    alm = rows.get("AERONET almucantar (our fit)")
+    if alm is not None:
+        lines.append("")
+        for name, cam in rows.items():
+            if cam is not alm:
+                lines.append(f"{name}: AOD(500) difference {cam['aod500'] - alm['aod500']:+.3f} (target within 0.05), "
+                             f"alpha difference {cam['alpha'] - alm['alpha']:+.2f} (target within 0.3).")
     text = "\n".join(lines) + "\n"
     (out / "comparison.md").write_text(text)
     (out / "comparison.json").write_text(json.dumps(rows, indent=1) + "\n")

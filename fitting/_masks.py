@@ -7,7 +7,7 @@ the photo with it, pixel by pixel:
 * **clouds**: the red/blue ratio against the clear-sky model's red/blue ratio at the same geometry, as
   sky-imager practice does (the clear-sky-library method, Ghonima et al. 2012, Atmos. Meas. Tech. 5,
   2881: a cloud is whiter, so its R/B ratio exceeds the clear sky's).
-  ``d = ln(R/B)_photo - ln(R/B)_model``, less its median over the used pixels (a colour-balance
+  ``d = ln(R/B)_photo - ln(R/B)_model`` (the photo averaged over 5x5 pixels first), less its median over the used pixels (a colour-balance
   offset is no cloud); cloud where ``d > cloud_threshold`` (default 0.12, ~13 % redder).
 * **occluders** (the sun-shade arm, trees, buildings, the lens rim): darker than ``dark_fraction`` of
   the model's luminance after the median photo/model ratio is divided out, grown by ``grow_px``.
@@ -56,11 +56,30 @@ def _positive(*arrays) -> np.ndarray:
         return np.all([np.all(np.isfinite(a) & (a > 0), axis=-1) for a in arrays], axis=0)
 
 
-def cloud_mask(observed, predicted, used, threshold: float = CLOUD_THRESHOLD) -> np.ndarray:
+def _box_mean(values: np.ndarray, weight: np.ndarray, r: int) -> np.ndarray:
+    """Mean of ``values`` (H, W, C) over the (2r+1)^2 box around each pixel, counting only ``weight`` pixels."""
+    if r <= 0:
+        return values
+
+    def box(a):
+        c = np.cumsum(np.cumsum(np.pad(a, ((r + 1, r), (r + 1, r)) + ((0, 0),) * (a.ndim - 2)), 0), 1)
+        return c[2 * r + 1:, 2 * r + 1:] - c[:-2 * r - 1, 2 * r + 1:] - c[2 * r + 1:, :-2 * r - 1] + c[:-2 * r - 1, :-2 * r - 1]
+
+    w = weight.astype(float)
+    num = box(np.where(weight[..., None], values, 0.0) * 1.0)
+    den = box(w)[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+
+
+def cloud_mask(observed, predicted, used, threshold: float = CLOUD_THRESHOLD, smooth_px: int = 2) -> np.ndarray:
     """(H, W) True where the photo's ln(R/B) exceeds the clear-sky model's by more than ``threshold``
-    (after the median offset over ``used``). ``observed``, ``predicted``: (H, W, 3) linear R, G, B."""
-    obs, pred = np.asarray(observed, float), np.asarray(predicted, float)
-    ok = np.asarray(used, bool) & _positive(obs, pred)
+    (after the median offset over ``used``). ``observed``, ``predicted``: (H, W, 3) linear R, G, B; the
+    photo is first averaged over a (2 smooth_px + 1)^2 box of used pixels (per-pixel noise is no cloud)."""
+    used = np.asarray(used, bool)
+    obs = _box_mean(np.asarray(observed, float), used & _positive(np.asarray(observed, float)), smooth_px)
+    pred = np.asarray(predicted, float)
+    ok = used & _positive(obs, pred)
     d = np.full(ok.shape, np.nan)
     d[ok] = np.log(obs[ok, 0] / obs[ok, 2]) - np.log(pred[ok, 0] / pred[ok, 2])
     if not ok.any():
@@ -102,10 +121,11 @@ def sky_masks(result, usable=None, cloud_threshold: float = CLOUD_THRESHOLD, dar
     sky = np.asarray(result.image.sky, bool)
     base = np.all(np.isfinite(observed), axis=-1) if usable is None else np.asarray(usable, bool)
     used = base & sky
-    cloud = cloud_mask(observed, predicted, used, cloud_threshold)
+    cloud = cloud_mask(observed, predicted, used, cloud_threshold, smooth_px=2)
     occ = occluder_mask(observed, predicted, used, dark_fraction, grow_px)
     facts = {"method": "against the fitted clear sky (FitResult.fitted_image)", "cloud_threshold_ln_rb": cloud_threshold,
-             "dark_fraction": dark_fraction, "grow_px": grow_px, "pixels_judged": int(used.sum()),
+             "cloud_smoothing": "5x5 box mean of the photo", "dark_fraction": dark_fraction, "grow_px": grow_px,
+             "pixels_judged": int(used.sum()),
              "cloud_pixels": int(cloud.sum()), "occluder_pixels": int(occ.sum())}
     return {"cloud": cloud, "occluder": occ, "used": used & ~cloud & ~occ, "facts": facts}
 

@@ -39,7 +39,8 @@ def test_painted_clouds_are_found_by_their_red_blue_ratio_and_the_arm_by_its_dar
     used = np.ones((H, W), bool)
     found = cloud_mask(photo, model, used) & ~arm
     assert (found & cloud).sum() >= 0.95 * (cloud & ~arm).sum()  # recall
-    assert (found & ~cloud).sum() <= 0.01 * (~cloud).sum()  # the clear sky, balance offset and all, is not cloud
+    # the clear sky, balance offset and all, is no cloud (beyond the 2 px the 5x5 smoothing spreads a cloud)
+    assert (found & ~_grown(cloud, 2)).sum() <= 0.002 * (~cloud).sum()
     occ = occluder_mask(photo, model, used, grow_px=1)
     assert occ[arm].all() and (occ & ~arm).sum() < 3 * arm.sum()  # the arm, grown by a pixel
     assert not (occ & cloud & ~_grown(arm)).any()  # brighter clouds are no occluders
@@ -80,3 +81,12 @@ def test_sky_masks_of_a_fit_write_images_and_narrow_the_inputs(tmp_path):
     narrowed = without_masked(inputs, masks)
     np.testing.assert_array_equal(narrowed.usable, usable & ~masks["cloud"] & ~masks["occluder"])
     assert inputs.usable[:, 5:].all()  # the original is left as it was
+
+
+def test_per_pixel_noise_is_not_taken_for_cloud():
+    # 5 % noise per value (a dim 8-bit frame): ln(R/B) scatters by ~0.07 per pixel, but not over 5x5 pixels
+    model = _clear_sky()
+    noisy = model * (1.0 + 0.05 * np.random.default_rng(3).standard_normal(model.shape))
+    used = np.ones((H, W), bool)
+    assert cloud_mask(noisy, model, used).mean() < 0.002
+    assert cloud_mask(noisy, model, used, smooth_px=0).mean() > 0.01  # unsmoothed it would be
