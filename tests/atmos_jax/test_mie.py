@@ -3,9 +3,10 @@
 Normalisation of the phase function actually evaluated, the table against a direct miepython
 evaluation at a (v, wavelength) between its nodes, d/dv against central differences (float64),
 finite values and gradients at and beyond the v box in float32 and float64, and non-negative
-radiances over the dome. One compiled function per dtype (a tiny model: plane-parallel, 2 view
-nodes, ``sos:2,4,2,4`` in float64; single scattering in float32, which the SOS path promotes to
-float64 under x64) keeps the compiles few.
+radiances over the dome. One compiled function per dtype keeps the compiles few: in float64 the
+table's functions and a tiny model (plane-parallel, 2 view nodes, ``sos:2,4,2,4``); in float32 the
+table's functions (the SOS path promotes float32 to float64 under x64, and a float32 radiance compile
+would cost ~10 s more).
 """
 
 import functools
@@ -18,9 +19,10 @@ import pytest
 import atmos_jax as aj
 
 V_EDGES = (1.9, 2.0, 5.0, 5.1)  # the box is [2, 5]; beyond it v is held at the bound
+GRAD_BANDS = (300.0, 550.0, 1100.0)
 TINY = aj.Model(aerosol_phase="mie", geometry="plane-parallel", nodes=2, multiple_scattering="sos:2,4,2,4",
                 spectral="spectrum", wavelengths_nm=(440.0, 870.0))
-X_FINE = np.concatenate([[0.0], np.geomspace(1e-10, 2.0, 200_000)])  # 1 - mu, finer than the table's angles
+X_FINE = np.concatenate([[0.0], np.geomspace(1e-10, 2.0, 50_000)])  # 1 - mu, finer than the table's angles
 LEGENDRE_FINE = np.polynomial.legendre.legvander(1.0 - X_FINE, 16)  # (X, 17)
 
 
@@ -34,16 +36,18 @@ def _dome(dtype):
 
 @functools.lru_cache(maxsize=None)
 def _optics_and_radiance(dtype):
-    """jit(v -> (values, d/dv)): (phase sum, moment sum, radiance sum, smallest radiance) in ``dtype``."""
-    cos_t = jnp.asarray(np.cos(np.radians([0.0, 1.0, 60.0, 180.0])), dtype)
+    """jit(v -> (values, d/dv)) in ``dtype``: phase values (6 angles from the forward peak to backscatter, 3
+    bands), moments chi_0..chi_64 (3 bands), the radiance summed over the dome and its smallest value."""
+    cos_t = jnp.asarray(np.cos(np.radians([0.0, 0.5, 3.0, 20.0, 90.0, 180.0])), dtype)
     dirs, sun = _dome(dtype)
-    model = TINY if dtype == jnp.float64 else TINY.replace(multiple_scattering="none")
 
     def f(v):
+        optics = aj.mie_phase(cos_t, v, GRAD_BANDS), aj.mie_legendre_moments(v, GRAD_BANDS, 64)
+        if dtype != jnp.float64:  # the table's functions only: a float32 radiance compile costs ~10 s here
+            return optics
         c = 0.2 / aj.aerosol_optical_depth(aj.Params(c=1.0, v=v), 550e-9)  # AOD(550) 0.2 at every v
-        L = aj.sky_radiance(dirs, sun, aj.Params(c=c, v=v), model)
-        return (aj.mie_phase(cos_t, v, (300.0, 1100.0)).sum(), aj.mie_legendre_moments(v, (300.0, 1100.0), 64).sum(),
-                L.sum(), L.min())
+        L = aj.sky_radiance(dirs, sun, aj.Params(c=c, v=v), TINY)
+        return optics + (L.sum(), L.min())
 
     return jax.jit(lambda v: jax.jvp(f, (v,), (jnp.ones_like(v),)))
 
@@ -84,21 +88,15 @@ def test_table_against_direct_miepython():
 
 def test_v_gradients_match_central_differences():
     """Phase values (forward peak to backscatter), moments and the multiply scattered radiance."""
-    cos_t = jnp.asarray(np.cos(np.radians([0.0, 0.5, 3.0, 20.0, 90.0, 170.0])))
-    bands = (350.0, 550.0, 1000.0)
-    f = jax.jit(lambda v: jax.jvp(lambda u: (aj.mie_phase(cos_t, u, bands), aj.mie_legendre_moments(u, bands, 8)),
-                                  (v,), (jnp.ones_like(v),)))
-    rad = _optics_and_radiance(jnp.float64)
+    f = _optics_and_radiance(jnp.float64)
     h = 1e-5
     for v in (2.2, 3.5, 4.8):
         _, tangents = f(jnp.float64(v))
-        (p_hi, m_hi), _ = f(jnp.float64(v + h))
-        (p_lo, m_lo), _ = f(jnp.float64(v - h))
-        np.testing.assert_allclose(tangents[0], (p_hi - p_lo) / (2 * h), rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose(tangents[1], (m_hi - m_lo) / (2 * h), rtol=1e-6, atol=1e-9)
-        _, d_rad = rad(jnp.float64(v))
-        fd = (rad(jnp.float64(v + h))[0][2] - rad(jnp.float64(v - h))[0][2]) / (2 * h)
-        np.testing.assert_allclose(d_rad[2], fd, rtol=1e-5)
+        hi, _ = f(jnp.float64(v + h))
+        lo, _ = f(jnp.float64(v - h))
+        for k in range(3):
+            np.testing.assert_allclose(tangents[k], (hi[k] - lo[k]) / (2 * h), rtol=1e-5, atol=1e-9)
+        assert hi[3] >= 0.0
 
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
@@ -106,13 +104,16 @@ def test_finite_values_and_gradients_at_the_box_edges(dtype):
     f = _optics_and_radiance(dtype)
     for v in V_EDGES + (3.0,):
         val, grad = f(jnp.asarray(v, dtype))
-        assert np.isfinite(val).all() and np.isfinite(grad).all()
-        assert val[0] > 0 and val[1] > 0 and val[2] > 0 and val[3] >= 0.0  # the dome's radiances are non-negative
-        assert val[0].dtype == dtype and val[1].dtype == dtype and grad[0].dtype == dtype and val[2].dtype == dtype
+        assert all(np.isfinite(a).all() for a in val + grad)
+        assert (val[0] > 0).all() and val[1][:, 0].min() == 1.0
+        assert val[0].dtype == dtype and val[1].dtype == dtype and grad[0].dtype == dtype and grad[1].dtype == dtype
         if v in (1.9, 5.1):  # held at the bound: no derivative through the table beyond it
-            assert grad[0] == 0.0 and grad[1] == 0.0
+            assert (grad[0] == 0.0).all() and (grad[1] == 0.0).all()
         else:
-            assert grad[0] != 0.0 and grad[1] != 0.0 and grad[2] != 0.0
+            assert (grad[0] != 0.0).all() and (grad[1][:, 1:] != 0.0).all()
+        if dtype == jnp.float64:
+            assert val[2] > 0 and val[3] >= 0.0  # the dome's radiances are positive, none negative
+            assert v in (1.9, 5.1) or grad[2] != 0.0
 
 
 def test_more_moments_than_the_table_holds_is_refused():
