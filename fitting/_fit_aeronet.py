@@ -32,7 +32,8 @@ from ._fit_spectra import DEFAULT_MS_ABSOLUTE
 from ._fit_quality import stopped_at_step_limit
 from ._io_aeronet import AeronetSequence, find_sequence, load_aeronet_sequences
 from ._io_direct_sun import DIRECT_SUN_MATCH_S, DirectSunAOD, find_direct_sun
-from ._model_choice import auto_model_directions, is_auto, multiple_scattering_words, with_multiple_scattering
+from ._model_choice import (auto_model_directions, is_auto, multiple_scattering_words, rechoose_directions_at_estimates,
+                            with_multiple_scattering)
 from ._observation import (DIRECT_AOD_SIGMA, NoiseModel, Observation, ObservationInfo, check_observation,
                            spectra_observation, with_direct_aod)
 from ._parameters import parse_free
@@ -138,13 +139,12 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                                   ssa_source, match))
     if on_checked is not None:
         on_checked()
-    choice, choice_notes = None, []
+    choice, choice_notes, auto_base = None, [], base
+    judged = (np.concatenate([s.view_dirs for s in prepared]), np.concatenate([s.sun_dirs for s in prepared]),
+              np.unique(np.concatenate([s.wavelength_nm for s in prepared])))
     if is_auto(model):
         # one configuration for the whole file (judged at its lowest sun): every sequence reuses one compile
-        base, choice = auto_model_directions(base, np.concatenate([s.view_dirs for s in prepared]),
-                                             np.concatenate([s.sun_dirs for s in prepared]),
-                                             np.unique(np.concatenate([s.wavelength_nm for s in prepared])),
-                                             choice_notes, multiple_scattering=ms_mode)
+        base, choice = auto_model_directions(base, *judged, choice_notes, multiple_scattering=ms_mode)
     out = []
     for q, _, _, _, obs, info, notes, names_q, fixed_q, ssa_source, match in prepared:
         notes = choice_notes + notes
@@ -179,8 +179,25 @@ def fit_aeronet(path_or_sequence, time=None, *, free=None, model="auto", solver=
                 f"the first solve stopped at the step limit ({max_steps} steps); restarted once from where it "
                 f"stopped"], **kw)
             res = again if again.cost <= res.cost or not np.isfinite(res.cost) else res
+        if choice is not None and np.all(np.isfinite(res.theta)):
+            res = _rechecked(res, obs, info, notes, kw, auto_base, judged, base, choice, ms_mode)
         out.append(res)
     return out
+
+
+def _rechecked(res, obs, info, notes, kw, auto_base, judged, model, choice, ms_mode):
+    """The file's model choice judged again at this sequence's estimates (same directions as the first
+    judgement, so its programs are reused); the sequence is fitted again from its estimates when they need
+    a costlier configuration (a hazy, strongly forward-scattering sky)."""
+    again, choice_q, refit = rechoose_directions_at_estimates(auto_base, *judged, model, choice, res.params(), ms_mode)
+    notes_q = [choice_q["note"] if n == choice["note"] else n for n in res.notes]
+    if not refit:
+        return dataclasses.replace(res, model_choice=choice_q, notes=tuple(notes_q))
+    words = f"multiple scattering {multiple_scattering_words(model)}"
+    notes_q = [n.replace(words, f"multiple scattering {multiple_scattering_words(again)}") if words in n else
+               choice_q["note"] if n == choice["note"] else n for n in notes]
+    mdl = again.replace(spectral="spectrum", wavelengths_nm=info.wavelengths_nm, solar="flat")
+    return fit_observation(obs, info, notes=notes_q, start=_start_from(res), **dict(kw, model=mdl, model_choice=choice_q))
 
 
 def _sky_scatter(res, obs, info) -> float:

@@ -34,6 +34,7 @@ def test_haifa_sequence_matches_aeronet():
     assert res.success, res.status
     assert res.model["multiple_scattering"] != "none"  # chosen against the all-physics reference
     assert res.model_choice["multiple_scattering"] == res.model["multiple_scattering"]
+    assert "rechecked_at_estimates" in res.model_choice  # judged again at this sequence's estimates
     assert res.observation["channels_nm"] == [440, 500, 675, 870, 1020]
     assert res.observation["robust_loss"] == "cauchy" and res.observation["sun_cone_deg"] == 10.0
     ours = ref["ours"]
