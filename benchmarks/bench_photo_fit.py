@@ -56,18 +56,38 @@ def make_photo(folder: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
     return photo, scene
 
 
+#: one `atmos-fit image` in a process that adds up JAX's own compile events (jax.monitoring)
+_ONCE = """
+import collections, json, sys
+from jax._src import monitoring
+events = collections.defaultdict(float)
+monitoring.register_event_duration_secs_listener(lambda e, d, **kw: events.__setitem__(e, events[e] + d))
+from fitting.cli import main
+rc = main(["image", *sys.argv[1:]])
+assert rc in (0, None), rc
+print("EVENTS", json.dumps(events))
+"""
+
+
 def run_fit(photo, scene, out, extra, cache) -> dict:
     env = dict(os.environ, ATMOS_JAX_CACHE=str(cache))
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "fitting.cli", "image", str(photo), "--scene", str(scene),
+    done = subprocess.run([sys.executable, "-c", _ONCE, str(photo), "--scene", str(scene),
                            "--out", str(out), "--force", *extra], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         raise RuntimeError(done.stderr[-2000:])
+    events = json.loads(done.stdout.split("EVENTS", 1)[1])
+    loaded = events.get("/jax/compilation_cache/cache_retrieval_time_sec", 0.0)
     r = json.loads((out / "result.json").read_text())
     return {"process_s": wall, "fit_s": r["wall_time_s"], "steps": r["n_steps"], "status": r["status"],
             "aod550": r["derived"]["aod"]["550"]["value"], "v": r["estimates"]["v"]["value"],
-            "multiple_scattering": r["model"]["multiple_scattering"], "nodes": r["model"]["nodes"]}
+            "multiple_scattering": r["model"]["multiple_scattering"], "nodes": r["model"]["nodes"],
+            # XLA compiles (the backend event, less the executables read back from the cache inside it)
+            "compile_s": events.get("/jax/core/compile/backend_compile_duration", 0.0) - loaded,
+            "cache_load_s": loaded,
+            "trace_lower_s": events.get("/jax/core/compile/jaxpr_trace_duration", 0.0)
+            + events.get("/jax/core/compile/jaxpr_to_mlir_module_duration", 0.0)}
 
 
 _TWICE = """
@@ -113,11 +133,15 @@ def main(argv=None) -> int:
         print(label, warm[label], flush=True)
     lines = ["# 256 x 256 photo fit: wall time (`python -m benchmarks.bench_photo_fit`)", "",
              f"Truth AOD(550) {AOD550}, v {V}; {time.strftime('%Y-%m-%d %H:%M')}, machine: "
-             f"{os.cpu_count()}-core CPU.", "",
-             "| config | run | process s | fit s | steps | model | AOD(550) | v | status |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"{os.cpu_count()}-core CPU, load average {os.getloadavg()[0]:.1f} at the end.", "",
+             "XLA compile s: JAX's backend-compile events (jax.monitoring) less the time spent reading "
+             "executables back from the persistent cache, which the next column gives.", "",
+             "| config | run | process s | fit s | XLA compile s | executables read back s | tracing + lowering s "
+             "| steps | model | AOD(550) | v | status |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['config']} | {r['run']} | {r['process_s']:.1f} | {r['fit_s']:.1f} | {r['steps']} | "
+        lines.append(f"| {r['config']} | {r['run']} | {r['process_s']:.1f} | {r['fit_s']:.1f} | "
+                     f"{r['compile_s']:.1f} | {r['cache_load_s']:.1f} | {r['trace_lower_s']:.1f} | {r['steps']} | "
                      f"{r['nodes']} nodes, {r['multiple_scattering']} | {r['aod550']:.4f} | {r['v']:.3f} | "
                      f"{r['status']} |")
     lines += ["", "After compile (two calls of `atmos-fit image`'s `main` in one process, the second timed; model "
