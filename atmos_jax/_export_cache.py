@@ -63,11 +63,13 @@ def export_cache_dir() -> pathlib.Path | None:
 
 @functools.lru_cache(maxsize=1)
 def source_fingerprint() -> str:
-    """SHA-256 of the source of the ``atmos_jax`` and ``fitting`` packages and of the library versions."""
+    """SHA-256 of the sources and data tables of the ``atmos_jax`` and ``fitting`` packages and of the library versions."""
     h = hashlib.sha256()
     here = pathlib.Path(__file__).resolve().parent
     for package in (here, here.parent / "fitting"):
-        for path in sorted(package.rglob("*.py")):
+        # the sources and the tables they read (a rebuilt Mie table changes the programs' constants)
+        paths = set(package.rglob("*.py")) | {p for p in (package / "data").glob("*") if p.is_file()}
+        for path in sorted(paths):
             h.update(str(path.relative_to(package.parent)).encode())
             h.update(path.read_bytes())
     for name in _LIBRARIES:

@@ -30,7 +30,7 @@ from ._errors import InputError
 from ._fit_quality import assess_fit
 from ._least_squares import make_args, solve
 from ._observation import NoiseModel, check_observation
-from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values
+from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values, parse_free
 from ._result import FitResult, provenance
 
 __all__ = ["fit_observation", "require_float64", "sigma_source", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
@@ -77,6 +77,12 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     require_float64()
     t0 = time.perf_counter()
     noise = noise if noise is not None else NoiseModel()
+    notes = list(notes)
+    free = parse_free(free)
+    if model is not None and model.aerosol_phase == "mie" and "g" in free:
+        # the Mie table's phase function is set by v; g would be a column of zeros in the Jacobian
+        free = tuple(n for n in free if n != "g")
+        notes.append("g not fitted: with aerosol_phase='mie' the phase function follows from v (the Mie table)")
     fp = FreeParameters.from_names(free)
     check_observation(obs, len(fp.names))  # the fronts check first, before model choice; API callers here
     fixed_all = dict(DEFAULT_FIXED, **canonical_values(fixed))
@@ -93,7 +99,6 @@ def fit_observation(obs, info, *, free=DEFAULT_FREE_IMAGE, model=None, fixed=Non
     starts = fp.random_starts(multistart, seed=1) if multistart else None
     sol = solve(args, theta0, solver, max_steps=max_steps, starts=starts)
     args = sol.fit_args  # with multiple scattering: carries its expansion at the estimates (exact there)
-    notes = list(notes)
     if reweight and sol.success:
         # Weights from the noisy data bias the fit (downward fluctuations weigh more); re-solve once with
         # sigma from the fitted values. Same shapes: the compiled solver is reused.

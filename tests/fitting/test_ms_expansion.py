@@ -90,3 +90,12 @@ def test_fit_recovers_truth(problem):
         v, s = res.diagnostics.values[name], res.diagnostics.std[name]
         assert abs(v - truth[name]) < 4.0 * s, (name, v, s, truth[name])
     assert res.fit_args.ms_linear is not None
+
+
+def test_mie_phase_fits_without_g(problem):
+    obs, info, _, _, _ = problem
+    model = aj.Model(spectral="spectrum", wavelengths_nm=WAVELENGTHS, nodes=4, geometry="plane-parallel",
+                     aerosol_phase="mie")
+    res = fit_observation(obs, info, free=("c", "v", "g"), model=model)
+    assert res.free == ("c", "v")  # the Mie phase function follows from v: g is not a parameter of it
+    assert any("aerosol_phase='mie'" in n for n in res.notes)
