@@ -55,14 +55,14 @@ def band_coefficients(params, model, wavelength_m: Float[Array, " B"]):
     return sca_r, sca_m, sca_r, ext_m
 
 
-def phase_values(cos_theta: Float[ArrayLike, "..."], params, model):
+def phase_values(cos_theta: Float[ArrayLike, "..."], params, model, per_band: bool = False):
     """(Rayleigh, aerosol) phase function values at scattering cosines ``cos_theta``, 1/sr.
 
     Rayleigh: eq. (1) (``rayleigh_phase="seed"``) or depolarized with ``p_n``;
     aerosol: Henyey-Greenstein, eq. (2), or Cornette-Shanks with ``g``, or (``"mie"``) the Junge
-    aerosol's Mie phase function at ``v`` (``atmos_jax._mie.mie_phase``), at one wavelength for all
-    bands: the geometric mean of ``model.band_wavelengths_nm`` (the callers take one aerosol phase
-    value per direction).
+    aerosol's Mie phase function at ``v`` (``atmos_jax._mie.mie_phase``): with ``per_band`` at each
+    of ``model.band_wavelengths_nm`` (shape ``cos_theta.shape + (B,)``, for callers working in bands),
+    otherwise at their geometric mean (one value per direction, for callers working in channels).
     """
     if model.rayleigh_phase == "seed":
         pr = rayleigh_phase(cos_theta)
@@ -71,7 +71,8 @@ def phase_values(cos_theta: Float[ArrayLike, "..."], params, model):
     if model.aerosol_phase == "hg":
         pm = henyey_greenstein_phase(cos_theta, params.g)
     elif model.aerosol_phase == "mie":
-        pm = mie_phase(cos_theta, params.v, representative_wavelength_nm(model.band_wavelengths_nm))
+        bands = tuple(model.band_wavelengths_nm)
+        pm = mie_phase(cos_theta, params.v, bands if per_band else representative_wavelength_nm(bands))
     else:
         pm = cornette_shanks_phase(cos_theta, params.g)
     return pr, pm

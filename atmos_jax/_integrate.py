@@ -126,7 +126,7 @@ def inscattering_quadrature(
     cos_theta: Float[Array, " P"],
     mu_sun: Float[ArrayLike, ""],
     phase_r: Float[Array, " P"],
-    phase_m: Float[Array, " P"],
+    phase_m: Float[Array, "P *B"],
     sca_r: Float[Array, " B"],
     sca_m: Float[Array, " B"],
     ext_r: Float[Array, " B"],
@@ -144,7 +144,8 @@ def inscattering_quadrature(
     """Single in-scattering (eqs. 13-14 with exponential density) by quadrature, in 1/sr.
 
     ``sca_*``/``ext_*`` are sea-level scattering/extinction coefficients per band
-    (1/m); ``phase_*`` phase function values per direction (1/sr). ``sun_path``
+    (1/m); ``phase_*`` phase function values per direction (1/sr; ``phase_m`` may be (P, B), one value
+    per band, as the Mie table's). ``sun_path``
     is ``"chapman"`` (analytic, spherical), ``"quadrature"`` (nested, the
     reference) or ignored for plane-parallel (exact analytic). Directions below
     the horizon (``mu_view < 0``) return 0.
@@ -178,5 +179,6 @@ def inscattering_quadrature(
     trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)  # (n, B, P)
     sum_r = sum_leading(wr[:, None, :] * trans)  # (B, P)
     sum_m = sum_leading(wm[:, None, :] * trans)
+    phase_m = phase_m.T if phase_m.ndim == 2 else phase_m  # (P, B) per band -> (B, P)
     out = (sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m).T
     return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)

@@ -60,13 +60,13 @@ def sky_spectral_radiance(
     wavelength_m = band_wavelengths_m(model, dtype)
     mu_v = v[:, 2]
     sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
-    pr, pm = phase_values(cos_t, params, model)
+    pr, pm = phase_values(cos_t, params, model, per_band=True)  # pm: (P,), or (P, B) for the Mie table
     if model.integration == "closed-form":
         out = inscattering_plane_parallel_layers(
             mu_v,
             mu_sun_col,
             sca_r * pr[:, None],
-            sca_m * pm[:, None],
+            sca_m * (pm if pm.ndim == 2 else pm[:, None]),
             ext_r,
             ext_m,
             params.rayleigh_scale_height,

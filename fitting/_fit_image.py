@@ -140,7 +140,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
               robust_scale: float = 3.0, max_pixels: int = DEFAULT_MAX_PIXELS,
               sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, multistart: int = 0, fixed=None, start=None,
               max_steps: int = 100, seed: int = 0, ssa=None, multiple_scattering: str | None = "auto",
-              argv=None, on_checked=None) -> FitResult:
+              argv=None, on_checked=None, notes=()) -> FitResult:
     """Fit a sky photograph (uncalibrated unless the scene says ``"calibrated": true``).
 
     Args:
@@ -158,6 +158,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
             (degenerate with the exposure of an uncalibrated photo: a warning says so).
         on_checked: called with no argument once the inputs passed every check, before anything
             is compiled (the CLI prints its progress line there, so bad input stays one line).
+        notes: lines to put first in the result's notes (what the caller did to the inputs).
 
     Returns:
         :class:`FitResult` with ``image`` set (``result.observation_info.mask`` marks the pixels used).
@@ -173,7 +174,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     else:
         data = load_image_inputs(image, scene, overrides=overrides, mask=mask)
     user_free = parse_free(free) if free is not None else None
-    notes = []
+    notes = list(notes)  # the caller's (e.g. the sky masks of a first fit), then this fit's own
     sc, camera, img = data.scene, data.camera, data.image
     fixed = dict(sc.site_fixed(), **(fixed or {}))  # the observer's altitude and pressure from the scene
     if sc.ground_albedo is not None and "ground_albedo" not in fixed and "albedo" not in fixed:

@@ -4,7 +4,8 @@ Writes into ``--out DIR``: ``result.json``, ``fitted.exr`` (the fitted model
 render with the fitted exposure, linear), ``residual.exr`` (per channel
 (observed - fitted) / sigma; NaN where no sky), ``residual.png`` (its mean,
 coloured), ``observed_vs_fitted.png`` and ``panels.png``; with ``--mcmc`` also
-``chain.h5``, ``corner.png`` and ``traces.png``.
+``chain.h5``, ``corner.png`` and ``traces.png``; with ``--sky-masks`` also ``mask_cloud.png``,
+``mask_occluder.png`` and ``mask_used.png`` (the second fit's pixels, usable as ``--mask``).
 
 Example:
     atmos-fit image sky.exr --scene scene.json --out fit/
@@ -41,6 +42,10 @@ def build_parser():
     d.add_argument("--mask", metavar="FILE", help="mask image of the same size (non-zero = use)")
     d.add_argument("--max-pixels", type=COUNT, default=4096, metavar="N", help="pixel budget (default 4096)")
     d.add_argument("--gains", action="store_true", help="fit one exposure per colour channel (unknown white balance)")
+    d.add_argument("--sky-masks", action="store_true",
+                   help="fit twice: mask clouds (red/blue against the first fit's clear sky) and occluders (darker "
+                        "than it), write mask_cloud.png, mask_occluder.png and mask_used.png beside result.json, "
+                        "and fit again without them")
     d.add_argument("--noise", default="relative", choices=("relative", "poisson-gaussian"))
     d.add_argument("--rel-noise", type=POSITIVE, default=0.02, metavar="F", help="relative noise (default 0.02)")
     d.add_argument("--multiple-scattering", default="auto", metavar="auto|none|sos-fast|sos",
@@ -116,11 +121,18 @@ def _main(argv) -> int:
     inputs = fitting.load_image_inputs(a.path, scene, overrides=overrides, mask=a.mask)
     h, w = inputs.image.shape
     said.append(f"fitting {a.path} ({w}x{h}, budget {a.max_pixels} pixels; the first fit compiles, ~30 s) ...")
-    res = fitting.fit_image(inputs, free=a.free, model=model, solver=a.solver,
-                            noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise), gains=a.gains,
-                            robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
-                            multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,
-                            argv=command_line("image", argv), on_checked=lambda: [progress(m) for m in said])
+    options = dict(free=a.free, model=model, solver=a.solver, noise=fitting.NoiseModel(kind=a.noise, rel=a.rel_noise),
+                   gains=a.gains, robust=a.robust, max_pixels=a.max_pixels, sun_cone_deg=a.sun_cone,
+                   multistart=a.multistart, ssa=a.ssa, multiple_scattering=a.multiple_scattering,
+                   argv=command_line("image", argv))
+    res = fitting.fit_image(inputs, on_checked=lambda: [progress(m) for m in said], **options)
+    if a.sky_masks:
+        masks = fitting.sky_masks(res, inputs.usable)
+        written = fitting.write_mask_images(masks, out)
+        progress(f"sky masks from the first fit: {masks['facts']}; fitting again without them ...")
+        res = fitting.fit_image(fitting.without_masked(inputs, masks), notes=[
+            f"sky masks from a first fit against its own clear sky ({masks['facts']}): "
+            f"{', '.join(p.name for p in written)} beside result.json; fitted again without them"], **options)
     res, _ = write_outputs(res, out, force=a.force, mcmc=(a.walkers, a.steps) if a.mcmc else None,
                            chain=a.chain_mode)
     print(res.summary())

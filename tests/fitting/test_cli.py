@@ -47,6 +47,16 @@ def test_image_end_to_end(tiny, capsys):
                  "--sun-azimuth", "135", *FAST]) == 0
 
 
+def test_image_sky_masks_fits_twice_and_writes_the_masks(tiny):
+    d, img, sc = tiny
+    out = d / "masked"
+    assert main(["image", str(img), "--scene", str(sc), "--out", str(out), "--sky-masks", *FAST]) == 0
+    assert {"mask_cloud.png", "mask_occluder.png", "mask_used.png", "result.json"} <= {p.name for p in out.iterdir()}
+    r = json.loads((out / "result.json").read_text())
+    assert r["status"] == "converged"
+    assert any("sky masks from a first fit" in n for n in r["diagnostics"]["notes"])
+
+
 def _bad(args, capsys, out):
     rc = main(args + ["--out", str(out), *FAST])
     err = capsys.readouterr().err.strip()
