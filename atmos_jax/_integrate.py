@@ -126,7 +126,7 @@ def inscattering_quadrature(
     cos_theta: Float[Array, " P"],
     mu_sun: Float[ArrayLike, ""],
     phase_r: Float[Array, " P"],
-    phase_m: Float[Array, "P *B"],
+    phase_m: Float[Array, "P ..."],
     sca_r: Float[Array, " B"],
     sca_m: Float[Array, " B"],
     ext_r: Float[Array, " B"],

@@ -79,3 +79,11 @@ def load_aerosol_optics(shared: pathlib.Path) -> dict:
     """The Mie optics of the v = 3.5 aerosol (``wl_nm``, ``ssa``, ``g``, ``moments``, ``P_fine`` ...)."""
     with np.load(disort_dir(shared) / "aerosol_optics_v3.5.npz") as d:
         return {k: np.asarray(d[k], np.float64) for k in d.files}
+
+
+def disort_directions(d: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) view directions of a DISORT file's (vza, raz) grid, and the sun (raz = 0 toward the sun)."""
+    V, R = np.meshgrid(np.deg2rad(d["vza_deg"]), np.deg2rad(d["raz_deg"]), indexing="ij")
+    dirs = np.stack([np.sin(V) * np.sin(R), np.sin(V) * np.cos(R), np.cos(V)], -1).reshape(-1, 3)
+    sza = np.deg2rad(d["sun_zenith_deg"])
+    return dirs, np.array([0.0, np.sin(sza), np.cos(sza)])

@@ -40,19 +40,11 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import atmos_jax as aj  # noqa: E402
-from benchmarks._references import load_disort  # noqa: E402
+from benchmarks._references import disort_directions, load_disort  # noqa: E402
 from benchmarks.validate import params_from_truth  # noqa: E402
 
 CASES = tuple(f"v3.5_aod{a}_sza{s}" for a in ("0.05", "0.15", "0.4") for s in (20, 50, 75)) + ("v3.5_aod0.15_sza50_alb0.2",)
 NODES = 16
-
-
-def directions(d):
-    """(P, 3) view directions of a DISORT file's (vza, raz) grid and the sun (raz = 0 toward the sun)."""
-    V, R = np.meshgrid(np.deg2rad(d["vza_deg"]), np.deg2rad(d["raz_deg"]), indexing="ij")
-    dirs = np.stack([np.sin(V) * np.sin(R), np.sin(V) * np.cos(R), np.cos(V)], -1).reshape(-1, 3)
-    sza = np.deg2rad(d["sun_zenith_deg"])
-    return dirs, np.array([0.0, np.sin(sza), np.cos(sza)])
 
 
 _FUNCS: dict = {}
@@ -74,7 +66,7 @@ def errors(model, ref, away):
 def run_case(shared, case, ms):
     d = load_disort(shared, case)
     wl = tuple(float(w) for w in d["wavelength_nm"])
-    dirs, sun = directions(d)
+    dirs, sun = disort_directions(d)
     ref = d["radiance"].transpose(1, 2, 0).reshape(-1, len(wl))
     away = np.rad2deg(np.arccos(np.clip(dirs @ sun, -1, 1))) >= 5.0
     p = params_from_truth(d)

@@ -38,18 +38,12 @@ sys.path.insert(0, str(ROOT))
 import atmos_jax as aj  # noqa: E402
 from atmos_jax import inscattering_quadrature  # noqa: E402
 from atmos_jax import atmosphere_layers, diffuse_radiance_layered, sos_config  # noqa: E402
-from benchmarks._references import DISORT_CASES, load_aerosol_optics, load_coulson, load_disort  # noqa: E402
+from benchmarks._references import (DISORT_CASES, disort_directions, load_aerosol_optics, load_coulson,  # noqa: E402
+                                    load_disort)
 from benchmarks._retrieval import fit_case  # noqa: E402
 
 MS_OPTIONS = ("none", "sos-fast", "sos")
 SS_NODES = 16
-
-
-def _dirs(d):
-    V, R = np.meshgrid(np.deg2rad(d["vza_deg"]), np.deg2rad(d["raz_deg"]), indexing="ij")
-    dirs = np.stack([np.sin(V) * np.sin(R), np.sin(V) * np.cos(R), np.cos(V)], -1).reshape(-1, 3)
-    sza = np.deg2rad(d["sun_zenith_deg"])
-    return dirs, np.array([0.0, np.sin(sza), np.cos(sza)])
 
 
 def params_from_truth(d) -> aj.Params:
@@ -93,7 +87,7 @@ def _exact_ss(dirs, sun, tau_r, aod, ssa, rho, pm):
 
 def exact_forward(d, optics, ms):
     """SS (Mie phase) + SOS (Mie moments) for a DISORT case; (P, B)."""
-    dirs, sun = _dirs(d)
+    dirs, sun = disort_directions(d)
     wl = d["wavelength_nm"]
     idx = [int(np.argmin(abs(optics["wl_nm"] - w))) for w in wl]
     aod = np.nan_to_num(d["truth_aod"])
@@ -143,7 +137,7 @@ def disort_forward(shared, cases, optics):
     for case in cases:
         d = load_disort(shared, case)
         wl = d["wavelength_nm"]
-        dirs, sun = _dirs(d)
+        dirs, sun = disort_directions(d)
         ref = d["radiance"].transpose(1, 2, 0).reshape(-1, 8)
         mask = (np.rad2deg(np.arccos(np.clip(dirs @ sun, -1, 1))) >= 5.0)[:, None] & np.ones((1, 8), bool)
         p = params_from_truth(d)

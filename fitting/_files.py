@@ -26,7 +26,7 @@ import numpy as np
 
 from ._errors import InputError
 
-__all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256", "read_text_lines"]
+__all__ = ["atomic_path", "write_json", "to_jsonable", "file_sha256", "read_text_lines", "existing_file"]
 
 
 @contextlib.contextmanager
@@ -99,3 +99,19 @@ def read_text_lines(path, what: str, fix: str = "check the path") -> tuple[pathl
         return p, p.read_text(encoding="latin-1").splitlines()
     except OSError as e:
         raise InputError(f"cannot read {what} file {p.name}: {e.strerror or e}", "check the path") from None
+
+
+def existing_file(path, what: str, kind: str = "file") -> pathlib.Path:
+    """``path`` as a ``pathlib.Path``, or the one-line ``InputError`` for a missing path or a folder.
+
+    ``what`` names the input in the message ("image", "mask", "RAW file"); ``kind`` what it should be
+    ("image file"), for the folder case.
+    """
+    p = pathlib.Path(path)
+    if not p.exists():
+        raise InputError(f"{what} {p} does not exist", "check the path (relative paths in a scene file are "
+                         "relative to the scene file's folder)")
+    if p.is_dir():
+        raise InputError(f"{what} {p} is a folder{'' if kind == 'file' else f', not an {kind}'}",
+                         f"give the {'file' if kind == 'file' else kind} itself")
+    return p

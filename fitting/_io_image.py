@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError
-from ._files import file_sha256
+from ._files import existing_file, file_sha256
 
 __all__ = ["SkyImage", "read_image", "read_mask", "validate_image", "SUPPORTED_EXTENSIONS", "image_shape"]
 
@@ -77,12 +77,7 @@ class SkyImage:
 
 
 def _check_path(path, what: str) -> pathlib.Path:
-    p = pathlib.Path(path)
-    if not p.exists():
-        raise InputError(f"{what} {p} does not exist", "check the path (relative paths in a scene file are "
-                         "relative to the scene file's folder)")
-    if p.is_dir():
-        raise InputError(f"{what} {p} is a folder, not an image file", "give the image file itself")
+    p = existing_file(path, what, "image file")
     if p.suffix.lower() not in SUPPORTED_EXTENSIONS:
         raise InputError(f"{what} {p.name} has the unsupported extension {p.suffix or '(none)'!r}",
                          f"convert it to one of {', '.join(SUPPORTED_EXTENSIONS)}")

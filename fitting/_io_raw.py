@@ -31,6 +31,7 @@ import pathlib
 import numpy as np
 
 from ._errors import InputError
+from ._files import existing_file
 
 __all__ = ["RawMosaic", "BinnedMosaic", "read_raw_mosaic", "read_mosaic_array", "bin_mosaic", "mosaic_shape",
            "RAW_EXTENSIONS", "MOSAIC_EXTENSIONS", "cfa_colors"]
@@ -78,16 +79,6 @@ class BinnedMosaic:
     sensor_shape: tuple[int, int]
 
 
-def _exists(path, what: str) -> pathlib.Path:
-    p = pathlib.Path(path)
-    if not p.exists():
-        raise InputError(f"{what} {p} does not exist", "check the path (relative paths in a scene file are "
-                         "relative to the scene file's folder)")
-    if p.is_dir():
-        raise InputError(f"{what} {p} is a folder", "give the file itself")
-    return p
-
-
 def _rawpy():
     try:
         import rawpy
@@ -122,7 +113,7 @@ def read_raw_mosaic(path) -> tuple[RawMosaic, dict]:
     LibRaw reports 0) and ``timestamp`` (Unix seconds, camera clock).
     Raises InputError for an unreadable file or a sensor without a 2x2 Bayer CFA (X-Trans, Foveon, linear DNG).
     """
-    p = _exists(path, "RAW file")
+    p = existing_file(path, "RAW file")
     with _open_raw(p) as raw:
         desc = raw.color_desc.decode("ascii", "replace")
         colors_idx = raw.raw_colors_visible
@@ -211,7 +202,7 @@ def read_mosaic_array(path, cfa: str, black_level=None, white_level=None, mat_ke
             position in reading order; white_level: DN (None: the integer type's maximum; required for
             float arrays); mat_key: the array's name in a ``.mat`` file (None: its only 2-D array).
     """
-    p = _exists(path, "mosaic")
+    p = existing_file(path, "mosaic")
     ext = p.suffix.lower()
     if ext not in MOSAIC_EXTENSIONS:
         raise InputError(f"mosaic {p.name} has the unsupported extension {ext or '(none)'!r}",
@@ -281,7 +272,7 @@ def bin_mosaic(mosaic: RawMosaic) -> BinnedMosaic:
 
 def mosaic_shape(path, mat_key=None) -> tuple[int, int]:
     """(height, width) of a RAW file's visible sensor area or of a stored mosaic, without binning."""
-    p = _exists(path, "image")
+    p = existing_file(path, "image")
     ext = p.suffix.lower()
     if ext in RAW_EXTENSIONS:
         with _open_raw(p) as raw:
