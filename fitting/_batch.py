@@ -111,6 +111,7 @@ def _run_images(task: BatchTask) -> list:
     args = [make_args(o, fp, task.model, fixed_all) for o, (fp, fixed_all, _) in zip(obs, setups)]
     theta0 = np.stack([np.asarray(fp.theta_from_values(start)) for fp, _, start in setups])
     sols = solve_batch(stack_args(args), theta0, solver, max_steps=max_steps)
+    args = [s.fit_args for s in sols]  # with multiple scattering: each with its expansion at its estimates
     ok = [s.success for s in sols]
     reweighted = list(ok)
     if any(ok):
@@ -125,11 +126,11 @@ def _run_images(task: BatchTask) -> list:
             (pred, exposure), _ = linearize(jnp.asarray(theta[i]), a)
             used = np.asarray(a.obs.weight) > 0
             sigma = np.where(used, p.noise.sigma(np.asarray(exposure)[None, :] * np.asarray(pred), used), 1.0)
-            args2.append(make_args(_with_sigma(a.obs, sigma), fp, task.model, fixed_all))
+            args2.append(make_args(_with_sigma(a.obs, sigma), fp, task.model, fixed_all).with_ms_linear(a.ms_linear))
         sols2 = solve_batch(stack_args(args2), theta, solver, max_steps=max_steps)
         for i in range(len(items)):
             if ok[i]:
-                args[i], sols[i] = args2[i], sols2[i]
+                args[i], sols[i] = sols2[i].fit_args, sols2[i]
     share = (time.perf_counter() - t0) / n_real
     out = []
     for i in range(n_real):

@@ -34,7 +34,8 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import FitArgs, LSQSolution, make_solver, residuals
+from ._least_squares import (MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, FitArgs, LSQSolution, MSLinearization, make_solver,
+                             ms_update_arrays, residuals, zero_ms_linearization)
 from ._observation import Observation
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
@@ -116,6 +117,33 @@ def _solve_many(theta0, args, solver, max_steps):
 #: the jitted, vmapped solve (module level: one trace and compile per batch structure; the trace count
 #: is kept by equinox's ``assert_max_traces`` wrapper, read with ``eqx.debug.get_num_traces``)
 batch_solve_function = eqx.filter_jit(eqx.debug.assert_max_traces(_solve_many, max_traces=None))
+#: the vmapped multiple-scattering expansion update (``fitting._least_squares.ms_update_arrays``)
+_batch_ms_update = eqx.filter_jit(jax.vmap(ms_update_arrays))
+
+
+def _solve_expanded(theta0, args, opt, max_steps):
+    """The batch with multiple scattering: the single fit's outer iterations (``fitting._least_squares``,
+    ``_solve_from``), vmapped. Every item is re-expanded at its own solution until its expansion no longer
+    moves its residuals; items done early are solved again from their own solution (an LM that stops at
+    once). Returns (value, result, steps, cost, stacked args with the expansion at value)."""
+    lin0 = zero_ms_linearization(theta0, args.obs.observed.shape) if args.ms_linear is None else args.ms_linear
+    lin0 = MSLinearization(theta0, lin0.value, lin0.jacobian)
+    value_ms, jac, _, _ = _batch_ms_update(theta0, args.with_ms_linear(lin0))
+    lin, theta, total = MSLinearization(theta0, value_ms, jac), theta0, 0
+    for _ in range(MS_MAX_ITERATIONS):
+        solved = args.with_ms_linear(lin)
+        value, result, steps, _ = batch_solve_function(theta, solved, opt, max_steps)
+        total = total + steps
+        value_ms, jac, cost, gap = _batch_ms_update(value, solved)
+        lin, theta = MSLinearization(value, value_ms, jac), value
+        done = np.asarray(gap) <= MS_GAP_TOLERANCE
+        if np.all(done | ~np.isfinite(np.asarray(cost))):
+            break
+    else:
+        code = jax.tree_util.tree_leaves(optx.RESULTS.nonlinear_max_steps_reached)[0]
+        leaf = jnp.where(jnp.asarray(done), jax.tree_util.tree_leaves(result)[0], code)
+        result = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(result), [leaf])
+    return value, result, total, cost, args.with_ms_linear(lin)
 
 
 def n_batch_devices() -> int:
@@ -160,14 +188,19 @@ def solve_batch(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 1
             theta0, args = jax.tree_util.tree_map(
                 lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], extra, axis=0)]), (theta0, args))
         theta0, args = _shard((theta0, args), n_dev)
-    value, result, steps, cost = batch_solve_function(theta0, args, opt, int(max_steps))
+    if args.model.multiple_scattering == "none":
+        value, result, steps, cost = batch_solve_function(theta0, args, opt, int(max_steps))
+        solved = args
+    else:
+        value, result, steps, cost, solved = _solve_expanded(theta0, args, opt, int(max_steps))
     value, steps, cost = np.asarray(value), np.asarray(steps), np.asarray(cost)
     out = []
     for i in range(n_items):
         item_result = jax.tree_util.tree_map(lambda x, i=i: x[i], result)
+        item_args = jax.tree_util.tree_map(lambda x, i=i: x[i], solved)  # the item's FitArgs (and expansion)
         c = float(cost[i])
         if not np.isfinite(c):
-            out.append(LSQSolution(np.asarray(theta0[i]), None, int(steps[i]), float("nan"), 1, (c,)))
+            out.append(LSQSolution(np.asarray(theta0[i]), None, int(steps[i]), float("nan"), 1, (c,), item_args))
         else:
-            out.append(LSQSolution(value[i], item_result, int(steps[i]), c, 1, (c,)))
+            out.append(LSQSolution(value[i], item_result, int(steps[i]), c, 1, (c,), item_args))
     return out

@@ -45,7 +45,8 @@ from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonic
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "solve", "SOLVERS",
            "result_message", "LSQSolution", "make_args", "make_solver", "params_from_theta", "whitened_residuals",
            "robust_transform", "aod_residuals", "SITE_NAMES", "MSLinearization", "ms_linearization",
-           "multiple_scattering_rows", "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE"]
+           "multiple_scattering_rows", "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE", "ms_update_arrays",
+           "zero_ms_linearization"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
 #: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
@@ -306,10 +307,11 @@ def _solve_arrays(theta0, args, solver, max_steps):
     return value, jax.tree_util.tree_leaves(result)[0], steps, cost
 
 
-def _ms_update_arrays(theta, args):
-    """At theta: the multiple-scattering part and its Jacobian (one forward pass with n tangents), the whole
-    model's cost there, and how far ``args.ms_linear`` was off there (2-norm of the change of the residual
-    vector when it is replaced by the new expansion)."""
+def ms_update_arrays(theta, args):
+    """At theta: the multiple-scattering part (N, C) and its Jacobian (n, N, C) (one forward pass with n
+    tangents), the whole model's cost there, and how far ``args.ms_linear`` (required) was off there: the
+    2-norm of the change of the residual vector when it is replaced by the new expansion. A program of
+    arrays (vmapped by the batch solver)."""
     eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
     value, jac = jax.vmap(lambda d: jax.jvp(lambda t: multiple_scattering_rows(t, args), (theta,), (d,)),
                           out_axes=(None, 0))(eye)
@@ -318,16 +320,22 @@ def _ms_update_arrays(theta, args):
     return value, jac, 0.5 * jnp.sum(r_new * r_new), jnp.sqrt(jnp.sum((r_new - r_old) ** 2))
 
 
+def zero_ms_linearization(theta, shape) -> MSLinearization:
+    """An all-zero :class:`MSLinearization` at ``theta`` (n,) for model values of ``shape`` (N, C); with a
+    leading batch axis on both (``theta`` (B, n), ``shape`` (B, N, C)) for a stacked batch."""
+    theta = jnp.asarray(theta)
+    jac_shape = tuple(shape[:-2]) + (theta.shape[-1],) + tuple(shape[-2:])
+    return MSLinearization(theta, jnp.zeros(shape, theta.dtype), jnp.zeros(jac_shape, theta.dtype))
+
+
 def ms_linearization(theta, args: FitArgs):
     """:class:`MSLinearization` of ``args``' model at ``theta`` (a compiled program, kept across processes
     when a compilation cache is set); ``(expansion, whole-model cost at theta, gap)``, the gap being the
     residual change that replacing ``args.ms_linear`` by it makes (meaningless when ``args`` has none)."""
     theta = jnp.asarray(theta, args.fixed.dtype)
     if args.ms_linear is None:  # same program structure as every later update: a zero expansion
-        shape = args.obs.observed.shape
-        args = args.with_ms_linear(MSLinearization(theta, jnp.zeros(shape, theta.dtype),
-                                                   jnp.zeros((theta.shape[0],) + shape, theta.dtype)))
-    value, jac, cost, gap = atmos_jax.persistent_call(_ms_update_arrays, theta, args)
+        args = args.with_ms_linear(zero_ms_linearization(theta, args.obs.observed.shape))
+    value, jac, cost, gap = atmos_jax.persistent_call(ms_update_arrays, theta, args)
     return MSLinearization(theta, value, jac), float(cost), float(gap)
 
 

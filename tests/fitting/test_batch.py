@@ -226,3 +226,26 @@ def test_two_device_sharded_batch_equals_unsharded(batch, tmp_path):
     plain = np.array(chunk_solutions(case / "frames.csv", OPTIONS, shard=False))  # compiled by the fixture
     assert sharded.shape == plain.shape == (2, 4)
     np.testing.assert_allclose(sharded, plain, rtol=1e-9, atol=0)
+
+
+def test_batch_with_multiple_scattering_equals_single_fits(tmp_path):
+    # the batch solver iterates the multiple-scattering expansion per item, as the single fit does
+    ms = "sos:2,4,2,4"
+    (tmp_path / "scene.json").write_text(json.dumps({"sun": SUN, "camera": CAMERAS["fisheye"]}))
+    rows = ["id,kind,data,scene"]
+    for k, seed in enumerate(SEEDS[:2]):
+        write_exr(tmp_path / f"sky{k}.exr", noisy_sky("fisheye", seed).pixels, overwrite=True)
+        rows.append(f"m{k},image,sky{k}.exr,scene.json")
+    (tmp_path / "ms.csv").write_text("\n".join(rows) + "\n")
+    options = dict(OPTIONS, multiple_scattering=ms)
+    _, results = fitting.fit_many(tmp_path / "ms.csv", tmp_path / "out", options=options, batch_size=2)
+    for k in range(2):
+        single = fitting.fit_image(str(tmp_path / f"sky{k}.exr"), str(tmp_path / "scene.json"), model=MODEL,
+                                   multiple_scattering=ms, max_pixels=384, free="c,v")
+        many = results[f"m{k}"]
+        assert many.model["multiple_scattering"] == ms and many.status.startswith("converged")
+        assert many.fit_args.ms_linear is not None
+        for name in ("c", "v"):
+            a, b, s = many.diagnostics.values[name], single.diagnostics.values[name], single.diagnostics.std[name]
+            assert abs(a - b) <= max(1e-6 * abs(b), 0.02 * s), (name, a, b, s)
+            assert many.diagnostics.std[name] == pytest.approx(s, rel=1e-3)
