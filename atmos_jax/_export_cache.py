@@ -180,7 +180,8 @@ def persistent_call(fn, *args, compiler_options: dict | None = None):
     Array leaves of ``args`` are traced, every other leaf is static (as in
     ``equinox.filter_jit``). With a JAX compilation cache directory set, the
     traced program is exported and serialized (see the module docstring) so a
-    second process skips tracing; without one this is ``equinox.filter_jit(fn)(*args)``.
+    second process skips tracing; without one, and under a transformation (``jax.grad``
+    of a caller, ``vmap``, an outer ``jit``), this is ``equinox.filter_jit(fn)(*args)``.
 
     Args:
         fn: a module-level function returning an array or a tuple of arrays.
@@ -196,6 +197,10 @@ def persistent_call(fn, *args, compiler_options: dict | None = None):
     if folder is None and compiler_options is None:
         return _filter_jitted(fn)(*args)
     dynamic, static = eqx.partition(args, eqx.is_array)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(dynamic)):
+        # inside a transformation (grad, vmap, an outer jit): the caller's own trace compiles it all;
+        # the programs kept on disk are compiled ahead of time for concrete inputs
+        return _filter_jitted(fn)(*args)
     key = _program_key(fn, dynamic, static)
     options_key = (key, folder, repr(sorted((compiler_options or {}).items())))
     entry = _LOADED.get(options_key)

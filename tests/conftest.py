@@ -27,6 +27,16 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "atmos-ci"))
 SHARED = pathlib.Path(os.environ.get("ATMOS_SHARED", pathlib.Path(__file__).resolve().parents[2] / "shared"))
 
 
+@pytest.fixture(autouse=True)
+def _jax_cache_config_restored(monkeypatch):
+    """Each test starts without a persistent compilation cache and leaves none behind: a CLI ``main``
+    sets one for the process (``ATMOS_JAX_CACHE``, default ~/.cache), which would leak into later tests."""
+    monkeypatch.setenv("ATMOS_JAX_CACHE", "none")
+    before = jax.config.jax_compilation_cache_dir
+    yield
+    jax.config.update("jax_compilation_cache_dir", before)
+
+
 @pytest.fixture(scope="session")
 def shared_dir():
     """Path to ../shared (third-party data); skips the test cleanly where it is absent."""

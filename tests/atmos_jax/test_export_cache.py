@@ -78,3 +78,15 @@ def test_compiler_options_without_a_cache_dir_keep_the_values():
     np.testing.assert_allclose(quick[1], plain[1], rtol=1e-12)
     single = persistent_call(jnp.sum, x, compiler_options={"xla_backend_optimization_level": 0})
     assert np.ndim(single) == 0 and float(single) == pytest.approx(float(np.sum(x)))
+
+
+def test_differentiable_and_committed_inputs_with_a_cache_dir(cache_dir):
+    x, p = jnp.linspace(0.0, 1.0, 5), atmos_jax.Params(c=0.5, v=3.5)
+    # under a transformation it is the plain jit (the kept programs are compiled for concrete inputs)
+    grad = jax.grad(lambda c: persistent_call(_affine, x, atmos_jax.Params(c=c, v=3.5), 2.0)[1] +
+                    jnp.sum(persistent_call(_affine, x, atmos_jax.Params(c=c, v=3.5), 2.0)[0]))(0.5)
+    np.testing.assert_allclose(grad, 2.0 * float(np.sum(x)), rtol=1e-6)
+    # a program's own (committed) outputs fed back in: the same compiled program, no error
+    a, _ = persistent_call(_affine, x, p, 2.0)
+    b, _ = persistent_call(_affine, a, p, 2.0)
+    np.testing.assert_allclose(b, np.asarray(x) * 0.5 * 2.0 * 0.5 * 2.0)
