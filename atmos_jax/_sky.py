@@ -189,8 +189,9 @@ def multiple_scattering_scans(
 
     Example:
         >>> from atmos_jax import Params, sun_direction
+        >>> model = Model(geometry="plane-parallel", nodes=2, multiple_scattering="sos:2,4,2,4")
         >>> ms = multiple_scattering_scans(jnp.array([[0.0, 0.0, 1.0]]), sun_direction(40.0, 180.0)[None],
-        ...                                jnp.array([0]), Params(), Model(multiple_scattering="sos-fast"))
+        ...                                jnp.array([0]), Params(), model)
         >>> ms.shape, bool(ms.min() > 0)
         ((1, 3), True)
     """
