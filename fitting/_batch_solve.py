@@ -34,8 +34,8 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import (MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, FitArgs, LSQSolution, MSLinearization, make_solver,
-                             ms_update_arrays, residuals, zero_ms_linearization)
+from ._least_squares import (MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, FitArgs, LSQSolution,
+                             MSLinearization, make_solver, ms_update_arrays, residuals, zero_ms_linearization)
 from ._observation import Observation
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
@@ -126,9 +126,9 @@ def _solve_expanded(theta0, args, opt, max_steps):
     ``_solve_from``), vmapped. Every item is re-expanded at its own solution until its expansion no longer
     moves its residuals; items done early are solved again from their own solution (an LM that stops at
     once). Returns (value, result, steps, cost, stacked args with the expansion at value)."""
-    lin0 = zero_ms_linearization(theta0, args.obs.observed.shape) if args.ms_linear is None else args.ms_linear
-    lin0 = MSLinearization(theta0, lin0.value, lin0.jacobian)
-    value_ms, jac, _, _ = _batch_ms_update(theta0, args.with_ms_linear(lin0))
+    first = args if args.ms_linear is not None else args.with_ms_linear(
+        zero_ms_linearization(theta0, args.obs.observed.shape))  # any expansion of the right shapes: its gap is unused
+    value_ms, jac, _, _ = _batch_ms_update(theta0, first)
     lin, theta, total = MSLinearization(theta0, value_ms, jac), theta0, 0
     for _ in range(MS_MAX_ITERATIONS):
         solved = args.with_ms_linear(lin)
@@ -140,8 +140,7 @@ def _solve_expanded(theta0, args, opt, max_steps):
         if np.all(done | ~np.isfinite(np.asarray(cost))):
             break
     else:
-        code = jax.tree_util.tree_leaves(optx.RESULTS.nonlinear_max_steps_reached)[0]
-        leaf = jnp.where(jnp.asarray(done), jax.tree_util.tree_leaves(result)[0], code)
+        leaf = jnp.where(jnp.asarray(done), jax.tree_util.tree_leaves(result)[0], MAX_STEPS_CODE)
         result = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(result), [leaf])
     return value, result, total, cost, args.with_ms_linear(lin)
 

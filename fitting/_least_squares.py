@@ -46,7 +46,7 @@ __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "s
            "result_message", "LSQSolution", "make_args", "make_solver", "params_from_theta", "whitened_residuals",
            "robust_transform", "aod_residuals", "SITE_NAMES", "MSLinearization", "ms_linearization",
            "multiple_scattering_rows", "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE", "ms_update_arrays",
-           "zero_ms_linearization"]
+           "zero_ms_linearization", "MAX_STEPS_CODE"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
 #: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
@@ -157,10 +157,14 @@ def predicted_radiance(theta: Float[Array, " n"], args: FitArgs) -> Float[Array,
             # the multiple-scattering field is solved once per distinct sun, not per row
             rad = atmos_jax.sky_radiance_scans(dirs, args.suns, args.sun_index, params, model)
             return rad * args.obs.scale
-        lin = args.ms_linear
-        ms = jnp.maximum(lin.value + jnp.tensordot(theta - lin.theta, lin.jacobian, axes=1), 0.0)
-        return _single_scattering_rows(params, args, model.replace(multiple_scattering="none")) + ms * args.obs.scale
+        single = _single_scattering_rows(params, args, model.replace(multiple_scattering="none"))
+        return single + _expanded(theta, args.ms_linear) * args.obs.scale
     return _single_scattering_rows(params, args, model)
+
+
+def _expanded(theta, lin: "MSLinearization"):
+    """The expansion's multiple-scattered values at ``theta`` (N, C), clamped at 0."""
+    return jnp.maximum(lin.value + jnp.tensordot(theta - lin.theta, lin.jacobian, axes=1), 0.0)
 
 
 def multiple_scattering_rows(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, "N C"]:
@@ -226,8 +230,10 @@ def robust_transform(r, kind: str, k: float):
 
 def whitened_residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
     """``(data - E * model) / sigma`` on used entries (0 elsewhere), flattened; no robust transform."""
-    obs = args.obs
-    pred = predicted_radiance(theta, args)
+    return _whitened(predicted_radiance(theta, args), args.obs)
+
+
+def _whitened(pred, obs):
     e = profiled_exposure(pred, obs)
     r = jnp.sqrt(obs.weight) * (obs.observed - e[None, :] * pred) / obs.sigma
     return r.reshape(-1)
@@ -253,7 +259,12 @@ def residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
     """The solver's residual vector (module level): the whitened sky residuals through the robust
     transform, then the direct-sun AOD block :func:`aod_residuals` (Gaussian, no robust transform)
     when the observation carries one."""
-    r = robust_transform(whitened_residuals(theta, args), args.obs.robust, args.obs.robust_scale)
+    return _residuals_of(theta, predicted_radiance(theta, args), args)
+
+
+def _residuals_of(theta, pred, args: FitArgs):
+    """:func:`residuals` from the model values ``pred`` (N, C) already computed at ``theta``."""
+    r = robust_transform(_whitened(pred, args.obs), args.obs.robust, args.obs.robust_scale)
     if args.obs.aod is None:
         return r
     return jnp.concatenate([r, aod_residuals(theta, args)])
@@ -315,8 +326,12 @@ def ms_update_arrays(theta, args):
     eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
     value, jac = jax.vmap(lambda d: jax.jvp(lambda t: multiple_scattering_rows(t, args), (theta,), (d,)),
                           out_axes=(None, 0))(eye)
-    r_new = residuals(theta, args.with_ms_linear(MSLinearization(theta, value, jac)))
-    r_old = residuals(theta, args)
+    # the single-scattered part once, for both residual vectors (old expansion and new one)
+    single = _single_scattering_rows(params_from_theta(theta, args), args,
+                                     args.model.replace(multiple_scattering="none"))
+    scale = args.obs.scale
+    r_new = _residuals_of(theta, single + _expanded(theta, MSLinearization(theta, value, jac)) * scale, args)
+    r_old = _residuals_of(theta, single + _expanded(theta, args.ms_linear) * scale, args)
     return value, jac, 0.5 * jnp.sum(r_new * r_new), jnp.sqrt(jnp.sum((r_new - r_old) ** 2))
 
 
@@ -348,7 +363,9 @@ MS_GAP_TOLERANCE = 1e-2
 
 #: the structure of an ``optx.RESULTS`` member: one integer leaf (its code)
 _RESULT_TREE = jax.tree_util.tree_structure(optx.RESULTS.successful)
-_MAX_STEPS_CODE = jax.tree_util.tree_leaves(optx.RESULTS.nonlinear_max_steps_reached)[0]
+#: the integer code of ``optx.RESULTS.nonlinear_max_steps_reached`` (also what an expansion that still moves
+#: the residuals after ``MS_MAX_ITERATIONS`` outer steps reports)
+MAX_STEPS_CODE = jax.tree_util.tree_leaves(optx.RESULTS.nonlinear_max_steps_reached)[0]
 
 
 def _solve_from(theta0: np.ndarray, args: FitArgs, opt, max_steps: int):
@@ -368,7 +385,7 @@ def _solve_from(theta0: np.ndarray, args: FitArgs, opt, max_steps: int):
     lin = args.ms_linear
     if lin is None or not np.array_equal(np.asarray(lin.theta), theta0):
         lin, _, _ = ms_linearization(theta0, args)
-    theta, total_steps, code = theta0, 0, _MAX_STEPS_CODE
+    theta, total_steps, code = theta0, 0, MAX_STEPS_CODE
     for _ in range(MS_MAX_ITERATIONS):
         solved = args.with_ms_linear(lin)
         value, code, steps, _ = atmos_jax.persistent_call(_solve_arrays, jnp.asarray(theta), solved, opt, max_steps)
@@ -378,7 +395,7 @@ def _solve_from(theta0: np.ndarray, args: FitArgs, opt, max_steps: int):
         if not np.isfinite(cost) or gap <= MS_GAP_TOLERANCE:
             break
     else:
-        code = _MAX_STEPS_CODE  # the expansion still moved the residuals after the last outer step
+        code = MAX_STEPS_CODE  # the expansion still moved the residuals after the last outer step
     return theta, code, total_steps, cost, args.with_ms_linear(lin)
 
 
