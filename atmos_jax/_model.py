@@ -30,6 +30,7 @@ _CHOICES = {
     "sun_path": ("chapman", "quadrature"),
     "spectral": SPECTRAL_MODES,
     "solar": ("flat", "astm-g173"),
+    "polarization": ("none", "rayleigh"),
 }
 
 
@@ -69,6 +70,12 @@ class Model:
             ``"spectrum"``; solar-weighted colours otherwise).
         multiple_scattering: ``"none"`` or a multiple-scattering approximation
             (see ``atmos_jax._multiple``).
+        polarization: ``"none"`` (scalar orders >= 2) or ``"rayleigh"``: the SOS carries the
+            Stokes ``Q, U`` of the Rayleigh phase matrix (modes m = 0-2; aerosol and ground do not
+            polarize; ``atmos_jax._sos_vector``) and returns ``I``. Only multiple scattering changes
+            (single scattering of unpolarized sunlight is exact either way): against the
+            Coulson/Natraj tables 0.3 % RMS instead of 2.8 % (tau 0.1) and 0.2 % instead of 4.9 % (tau 0.25)
+            with ``"sos"``. No effect with ``multiple_scattering="none"``.
         ozone: absorb in the Chappuis band with ``Params.ozone_du``.
         differentiate_nodes: ``True`` (default): derivatives are exact for the
             computed value, including the motion of the view nodes with the
@@ -98,6 +105,7 @@ class Model:
     camera: str | None = None
     solar: Literal["flat", "astm-g173"] = "flat"
     multiple_scattering: str = "none"
+    polarization: Literal["none", "rayleigh"] = "none"
     ozone: bool = False
     differentiate_nodes: bool = True
 

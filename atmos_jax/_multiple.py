@@ -3,7 +3,8 @@
 ``multiple_scattering_radiance`` builds the per-band layer optical depths,
 aerosol Legendre moments and beam air masses for ``Model.multiple_scattering``
 (``"sos"``, ``"sos-fast"`` or ``"sos:N,L,M,K[,O]"``), calls the SOS kernel
-(``atmos_jax._sos``) and applies the sun-path ozone transmittance and the
+(``atmos_jax._sos``; with ``Model.polarization="rayleigh"`` its polarized Rayleigh term,
+``atmos_jax._sos_vector``) and applies the sun-path ozone transmittance and the
 below-horizon fade. The result adds to the single-scattered sky; it is >= 0
 (the kernel clamps its azimuth series at 0) and uses the aerosol asymmetry
 clipped to the supported range ``G_MIN ... G_MAX`` of ``atmos_jax._params``
@@ -101,7 +102,7 @@ def multiple_scattering_radiance(
     cos_raz = jnp.clip(safe_div(cos_theta - mu_view * mu_sun, sin_view * sin_sun, 1.0), -1.0, 1.0)
     out = diffuse_radiance_layered(
         tr, ta, params.aerosol_ssa, chi, jnp.maximum(mu_sun, 0.0), mu_view, cos_raz, params.ground_albedo, cfg, gamma,
-        am_r, am_a,
+        am_r, am_a, polarization=model.polarization,
     )
     fade = jnp.clip(1.0 + mu_sun / 0.02, 0.0, 1.0)  # sun below the horizon: fade to 0 at mu_sun = -0.02
     if model.geometry == "plane-parallel":

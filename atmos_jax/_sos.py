@@ -78,6 +78,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._numerics import one_minus_exp_over_x, safe_div, safe_sqrt
 from ._sos_tables import MS_CONFIGS, SOSConfig, norm_legendre_jnp, sos_tables
+from ._sos_vector import (polarized_kernels, polarized_level_sources, polarized_sun_source,
+                          rayleigh_depolarization_ratio)
 
 __all__ = ["diffuse_radiance_layered", "diffuse_radiance_homogeneous"]
 
@@ -110,7 +112,7 @@ def _transport_matrices(T, mu):
     return D, U, G
 
 
-def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
+def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig, pol=None):
     """Fourier components of the orders >= 2 downward radiance at the ground.
 
     Args:
@@ -118,6 +120,8 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
         Y: (B, n, L) ``omega' (2l+1) chi'_l`` per layer.
         slant: (B, n+1) scaled beam optical depth from TOA to each level.
         mu0: sun zenith cosine (scalar); albedo: Lambertian ground albedo.
+        pol: ``None`` (scalar) or (B, n) ``Delta tau_R / dtau`` per layer: then ``Q, U`` of the
+            modes < 3 travel as extra channels (``atmos_jax._sos_vector``) and couple to ``I``.
 
     Returns:
         (B, M, n_out) ``I^m`` on the output elevations, 1/sr per unit normal irradiance.
@@ -145,10 +149,16 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
     Q = jnp.einsum("bjl,mli,ml->bmji", Y, lam, lam0) * (mfac[None, :, None, None] / (4.0 * jnp.pi))
     att = jnp.exp(-slant[:, :-1])  # (B, n) beam at each layer top
     bb = (slant[:, 1:] - slant[:, :-1])[:, None, :]  # (B, 1, n)
+    if pol is not None:
+        kern = polarized_kernels(cfg)
+        sun_qu = polarized_sun_source(mu0, cfg, dtype)  # (Mp, 2, 2N)
+        sun_qu = jnp.concatenate([sun_qu[:, 0], sun_qu[:, 1]], axis=0)  # (2 Mp, 2N): Q modes, then U modes
+        Q = jnp.concatenate([Q, pol[:, None, :, None] * sun_qu[None, :, None, :]], axis=1)
+    C = Q.shape[1]  # Stokes channels: I modes (then Q, U modes)
     cd = Q[..., :N] * (att[:, None, :, None] * jnp.swapaxes(x * _h_exp(x, bb), 1, 2)[:, None])
     cu = Q[..., N:] * (att[:, None, :, None] * jnp.swapaxes(x * one_minus_exp_over_x(x + bb), 1, 2)[:, None])
     flux0 = jnp.maximum(mu0, 0.0) * jnp.exp(-slant[:, -1])  # direct irradiance on the ground
-    mode0 = (np.arange(M) == 0).astype(np.float64)
+    mode0 = (np.arange(C) == 0).astype(np.float64)
 
     def transport(cd, cu, ground):
         # cd, cu: (B, M, n, N) layer contributions; ground: (B, M) upward ground radiance
@@ -158,10 +168,16 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
 
     I1 = transport(cd, cu, (albedo / jnp.pi) * flux0[:, None] * mode0[None, :])
 
-    def sources(field, lam_dirs):
-        c = jnp.einsum("i,mli,bmki->bmkl", ws, lam, field)  # Legendre moments at levels
+    def sources(field, lam_dirs, kernel=None):
+        c = jnp.einsum("i,mli,bmki->bmkl", ws, lam, field[:, :M])  # Legendre moments of I at levels
         top = 0.5 * jnp.einsum("bjl,mlo,bmjl->bmjo", Y, lam_dirs, c[:, :, :-1])
         bot = 0.5 * jnp.einsum("bjl,mlo,bmjl->bmjo", Y, lam_dirs, c[:, :, 1:])
+        if pol is None:
+            return top, bot
+        lev = polarized_level_sources(field, kernel, M)  # (B, C, n+1, D)
+        pad = jnp.zeros((B, C - M) + top.shape[2:], dtype)
+        top = jnp.concatenate([top, pad], axis=1) + pol[:, None, :, None] * lev[:, :, :-1]
+        bot = jnp.concatenate([bot, pad], axis=1) + pol[:, None, :, None] * lev[:, :, 1:]
         return top, bot
 
     a_t, b_t = jnp.swapaxes(alpha, 1, 2)[:, None], jnp.swapaxes(beta, 1, 2)[:, None]  # (B,1,n,N)
@@ -169,7 +185,7 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
 
     def step(carry, _):
         total, prev, norm_prev = carry
-        top, bot = sources(prev, lam)
+        top, bot = sources(prev, lam, kern["streams"] if pol is not None else None)
         cd = a_t * top[..., :N] + b_t * bot[..., :N]
         cu = b_t * top[..., N:] + a_t * bot[..., N:]
         flux = 2.0 * jnp.einsum("i,bi->b", wmu, prev[:, 0, -1, :N])  # (A/pi) 2 pi sum w mu I
@@ -184,7 +200,8 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig):
         total = total + last * (r / (1.0 - r))[:, :, None, None]
 
     # ---- source-function integration of orders >= 2 onto the output elevations (ground level)
-    top, bot = sources(total, lam_o)  # (B, M, n, O)
+    top, bot = sources(total, lam_o, kern["out"] if pol is not None else None)
+    top, bot = top[:, :M], bot[:, :M]  # (B, M, n, O): only I leaves the kernel
     xo = dtau[:, None, :] / mu_o[None, :, None]  # (B, O, n)
     omo = one_minus_exp_over_x(xo)
     ao, bo = omo - jnp.exp(-xo), 1.0 - omo
@@ -248,6 +265,7 @@ def diffuse_radiance_layered(
     rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
     airmass_r: Float[ArrayLike, "B n1"] | None = None,
     airmass_a: Float[ArrayLike, "B n1"] | None = None,
+    polarization: str = "none",
 ) -> Float[Array, "P B"]:
     """Orders >= 2 (and all ground-reflected) downward diffuse radiance at the ground, 1/sr per unit normal irradiance.
 
@@ -260,6 +278,8 @@ def diffuse_radiance_layered(
         rayleigh_gamma: ``rho / (2 - rho)`` (0: classical Rayleigh).
         airmass_r, airmass_a: beam air mass of the optical depth above each level (B, n+1);
             ``None`` means plane-parallel ``1 / mu0``.
+        polarization: ``"none"`` (scalar) or ``"rayleigh"``: the Rayleigh phase matrix couples
+            ``I`` to ``Q, U`` in orders >= 2 (``atmos_jax._sos_vector``; only ``I`` is returned).
 
     Example:
         >>> import jax.numpy as jnp
@@ -287,7 +307,12 @@ def diffuse_radiance_layered(
     else:
         slant = cum_r * airmass_r + cum_a * airmass_a
     slant = jnp.minimum(slant, 200.0)
-    Im = _sos_ground(dtau, Y, slant, jnp.clip(mu0, -1.0, 1.0), jnp.asarray(albedo, dtype), config)
+    if polarization not in ("none", "rayleigh"):
+        raise ValueError(f"polarization must be 'none' or 'rayleigh', got {polarization!r}")
+    pol = None
+    if polarization == "rayleigh":
+        pol = rayleigh_depolarization_ratio(jnp.asarray(rayleigh_gamma, dtype)) * safe_div(tau_r, dtau, 0.0)
+    Im = _sos_ground(dtau, Y, slant, jnp.clip(mu0, -1.0, 1.0), jnp.asarray(albedo, dtype), config, pol)
     mu_v = jnp.asarray(mu_v, dtype)
     out = _to_directions(Im, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config)
     return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
@@ -302,12 +327,14 @@ def diffuse_radiance_homogeneous(
     ssa: Float[ArrayLike, ""] = 1.0,
     config: SOSConfig = MS_CONFIGS["sos"],
     rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
+    polarization: str = "none",
 ) -> tuple[Float[Array, " P"], Float[Array, " P"]]:
     """Sky radiance under one homogeneous plane-parallel Rayleigh layer (Coulson et al. 1960 setting).
 
     Args:
         tau: layer optical depth; mu0: sun zenith cosine (> 0); mu_v: view zenith cosines;
         phi: relative azimuth (rad; 0 looks toward the sun); albedo: Lambertian; ssa: single-scattering albedo.
+        polarization: ``"none"`` or ``"rayleigh"`` (see :func:`diffuse_radiance_layered`).
 
     Returns:
         ``(single, multiple)``, each (P,) in 1/sr per unit normal irradiance (Coulson's
@@ -328,7 +355,8 @@ def diffuse_radiance_homogeneous(
     tr = jnp.full((1, n), 1.0, dtype) * (tau / n)
     chi = jnp.zeros((1, 2 * config.n_streams + 1), dtype).at[:, 0].set(1.0)
     ms = diffuse_radiance_layered(
-        tr * ssa, tr * (1.0 - ssa), jnp.zeros((1,), dtype), chi, mu0, mu_v, jnp.cos(phi), albedo, config, rayleigh_gamma
+        tr * ssa, tr * (1.0 - ssa), jnp.zeros((1,), dtype), chi, mu0, mu_v, jnp.cos(phi), albedo, config, rayleigh_gamma,
+        polarization=polarization,
     )[:, 0]
     # exact single scattering at the bottom of the layer
     sv = safe_sqrt(1.0 - mu_v * mu_v)
