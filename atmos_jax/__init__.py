@@ -46,7 +46,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                 "STANDARD_PRESSURE_HPA", "ALTITUDE_RANGE_M",),
     "_phase": ("cornette_shanks_phase", "henyey_greenstein_phase", "rayleigh_phase", "rayleigh_phase_depolarized",),
     "_render": ("render", "render_directions",),
-    "_spectral": ("available_cameras", "band_edges", "band_wavelengths", "COLOR_OUTPUTS", "color_weights", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum", "xyz_to_srgb_matrix",),
+    "_colorimetry": ("available_cameras", "channel_radiance_factor", "COLOR_OUTPUTS", "color_weights", "xyz_to_srgb_matrix",),
+    "_spectral": ("band_edges", "band_wavelengths", "earth_sun_distance_factor", "ozone_cross_section", "ozone_optical_depth", "solar_irradiance_at", "solar_spectrum",),
     "_usage": ("UsageError", "load_json_argument",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
@@ -96,5 +97,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
                           pressure_factor, STANDARD_PRESSURE_HPA, ALTITUDE_RANGE_M)
     from ._phase import cornette_shanks_phase, henyey_greenstein_phase, rayleigh_phase, rayleigh_phase_depolarized  # noqa: F401
     from ._render import render, render_directions  # noqa: F401
-    from ._spectral import available_cameras, band_edges, band_wavelengths, COLOR_OUTPUTS, color_weights, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum, xyz_to_srgb_matrix  # noqa: F401
+    from ._colorimetry import available_cameras, channel_radiance_factor, COLOR_OUTPUTS, color_weights, xyz_to_srgb_matrix  # noqa: F401
+    from ._spectral import band_edges, band_wavelengths, earth_sun_distance_factor, ozone_cross_section, ozone_optical_depth, solar_irradiance_at, solar_spectrum  # noqa: F401
     from ._usage import UsageError, load_json_argument  # noqa: F401

@@ -15,7 +15,8 @@ from typing import Literal
 import numpy as np
 
 from ._constants import PHYSICAL, SEED, rgb_wavelengths
-from ._spectral import band_wavelengths, color_weights
+from ._colorimetry import color_weights
+from ._spectral import band_wavelengths
 
 __all__ = ["Model", "SPECTRAL_MODES"]
 

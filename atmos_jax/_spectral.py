@@ -1,26 +1,11 @@
-"""Spectral sampling, the solar spectrum, ozone absorption and colorimetry.
+"""Spectral sampling, the solar spectrum and ozone absorption.
 
 Everything here is trace-time NumPy: wavelengths are static Python tuples (nm)
 and the results are constant arrays that a jitted model bakes in. colour-science
 (``import colour``) is imported lazily, on first use, and every table is cached,
 so ``import atmos_jax`` stays fast.
 
-Colour convention (:func:`color_weights`): the model works with spectral
-radiance *per unit extraterrestrial irradiance*, ``L(lambda) = I(lambda) /
-E_sun(lambda)`` in 1/sr, sampled at wavelengths ``lambda_i``. A colour channel is
-the linear map ``channel_k = sum_i w[k, i] * L(lambda_i)``, where ``w`` integrates
-``L_interp(lambda) * E_sun(lambda) * s_k(lambda)`` on a 1 nm grid (360-830 nm),
-``L_interp`` being the piecewise-linear interpolant of the samples (held constant
-beyond the first and last sample), and ``s_k`` the CIE 1931 2 degree
-colour-matching functions or a camera's sensitivities. Normalisation: XYZ and
-linear sRGB are divided by ``integral(E_sun * ybar)``, so a spectrally flat
-``L = 1 /sr`` gives ``Y = 1`` (sRGB = M_XYZ->sRGB @ XYZ, so a D65-shaped ``L``
-with ``solar="flat"`` gives R = G = B); camera weights are divided by
-``integral(E_sun * green)``, so a flat ``L = 1 /sr`` gives green = 1.
-
->>> wl = band_wavelengths(16)
->>> w = color_weights(wl, "linear-srgb", solar="astm-g173")   # (3, 16)
->>> rgb = w @ np.ones(16)                                      # a flat sky
+Colours (the CIE functions, camera responses and colour weights): ``atmos_jax._colorimetry``.
 """
 
 from __future__ import annotations
@@ -33,28 +18,19 @@ from collections.abc import Sequence
 import numpy as np
 from jaxtyping import Float
 
-from ._camera_response import CameraResponse
 from ._constants import DOBSON_UNIT
 
 __all__ = [
+    "as_wavelength_tuple",
     "band_edges",
     "band_wavelengths",
-    "color_weights",
-    "available_cameras",
     "solar_spectrum",
     "solar_irradiance_at",
     "earth_sun_distance_factor",
     "ozone_cross_section",
     "ozone_optical_depth",
-    "COLOR_OUTPUTS",
-    "xyz_to_srgb_matrix",
 ]
 
-#: Accepted ``output`` values of :func:`color_weights`.
-COLOR_OUTPUTS = ("xyz", "linear-srgb", "camera")
-
-_CMFS_NAME = "CIE 1931 2 Degree Standard Observer"
-_FINE_LO_NM, _FINE_HI_NM = 360, 830  # the CMF table's range, 1 nm grid
 _OZONE_MIN_NM, _OZONE_MAX_NM = 300.0, 840.0
 # Next to this file rather than importlib.resources: under pytest a tests/atmos_jax
 # folder can shadow the package name as a namespace package.
@@ -93,7 +69,12 @@ def band_wavelengths(n_bands: int, lo_nm: float = 380.0, hi_nm: float = 780.0) -
     return tuple(0.5 * (a + b) for a, b in zip(e[:-1], e[1:]))
 
 
-def _as_wavelength_tuple(wavelengths_nm) -> tuple[float, ...]:
+def as_wavelength_tuple(wavelengths_nm) -> tuple[float, ...]:
+    """Wavelengths (nm, any array-like) as a static tuple of Python floats; ValueError unless finite and > 0.
+
+    >>> as_wavelength_tuple([440, 550.0])
+    (440.0, 550.0)
+    """
     wl = tuple(float(w) for w in np.asarray(wavelengths_nm, dtype=float).ravel())
     if not wl:
         raise ValueError("need at least one wavelength")
@@ -155,7 +136,7 @@ def solar_spectrum(
     >>> solar_spectrum((440.0, 870.0), bandwidth_nm=10.0).shape
     (2,)
     """
-    wl = np.asarray(_as_wavelength_tuple(wavelengths_nm))
+    wl = np.asarray(as_wavelength_tuple(wavelengths_nm))
     if kind == "flat":
         return np.ones_like(wl)
     if kind != "astm-g173":
@@ -239,7 +220,7 @@ def ozone_cross_section(wavelengths_nm: Sequence[float]) -> Float[np.ndarray, " 
     >>> round(float(ozone_cross_section((600.0,))[0]) * 1e21, 2)    # 1e-21 cm^2
     4.86
     """
-    wl = np.asarray(_as_wavelength_tuple(wavelengths_nm))
+    wl = np.asarray(as_wavelength_tuple(wavelengths_nm))
     if wl.min() < _OZONE_MIN_NM:
         raise ValueError(f"ozone cross-sections are tabulated from {_OZONE_MIN_NM:.0f} nm; got {wl.min()} nm")
     twl, tlog = _ozone_table()
@@ -266,156 +247,3 @@ def ozone_optical_depth(wavelengths_nm: Sequence[float], column_du=300.0):
 
     column = jnp.asarray(column_du)
     return jnp.asarray(per_du, dtype=jnp.result_type(column, float)) * column
-
-
-# ---------------------------------------------------------------------- colours
-
-
-@functools.lru_cache(maxsize=None)
-def _fine_grid() -> np.ndarray:
-    return np.arange(_FINE_LO_NM, _FINE_HI_NM + 1, dtype=float)
-
-
-@functools.lru_cache(maxsize=None)
-def _cmfs_fine() -> np.ndarray:
-    """CIE 1931 2 degree CMFs on the 1 nm grid, shape (3, n_fine)."""
-    import colour
-
-    cmfs = colour.MSDS_CMFS[_CMFS_NAME]
-    wl = _fine_grid()
-    return np.stack([np.interp(wl, cmfs.wavelengths, cmfs.values[:, k], left=0.0, right=0.0) for k in range(3)])
-
-
-def available_cameras() -> tuple[str, ...]:
-    """Names of the camera sensitivity sets colour-science knows (for ``output="camera"``).
-
-    >>> "Nikon 5100 (NPL)" in available_cameras()
-    True
-    """
-    import colour
-
-    return tuple(sorted(colour.MSDS_CAMERA_SENSITIVITIES.keys()))
-
-
-@functools.lru_cache(maxsize=None)
-def _camera_fine(camera) -> np.ndarray:
-    """A camera's RGB sensitivities (a colour-science name or a ``CameraResponse``) on the 1 nm grid (0 outside)."""
-    if isinstance(camera, CameraResponse):
-        return camera.on_grid(_fine_grid())
-    import colour
-
-    if camera not in colour.MSDS_CAMERA_SENSITIVITIES:
-        raise ValueError(f"unknown camera {camera!r}; known: {', '.join(available_cameras())}")
-    msds = colour.MSDS_CAMERA_SENSITIVITIES[camera]
-    wl = _fine_grid()
-    return np.stack([np.interp(wl, msds.wavelengths, msds.values[:, k], left=0.0, right=0.0) for k in range(3)])
-
-
-@functools.lru_cache(maxsize=None)
-def _xyz_to_srgb() -> np.ndarray:
-    import colour
-
-    return np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB, dtype=float)
-
-
-def xyz_to_srgb_matrix() -> Float[np.ndarray, "3 3"]:
-    """The CIE XYZ -> linear sRGB matrix (D65, IEC 61966-2-1) of colour-science, dimensionless.
-
-    ``rgb = M @ xyz``; a fresh float64 copy.
-
-    >>> bool(abs(xyz_to_srgb_matrix()[0, 0] - 3.2406) < 1e-3)
-    True
-    """
-    return _xyz_to_srgb().copy()
-
-
-def _interpolation_matrix(samples: tuple[float, ...]) -> np.ndarray:
-    """(n_fine, n): row j holds the weights of the linear interpolant of the samples at fine[j]."""
-    fine = _fine_grid()
-    n = len(samples)
-    if n == 1:
-        return np.ones((fine.size, 1))
-    eye = np.eye(n)
-    return np.stack([np.interp(fine, samples, eye[i]) for i in range(n)], axis=1)
-
-
-@functools.lru_cache(maxsize=256)
-def _color_weights_cached(wl: tuple[float, ...], output: str, camera: str | None, solar: str) -> np.ndarray:
-    if any(b <= a for a, b in zip(wl[:-1], wl[1:])):
-        raise ValueError(f"wavelengths must be strictly increasing, got {wl}")
-    fine = _fine_grid()
-    trap = np.full(fine.size, 1.0)  # 1 nm trapezoid weights
-    trap[0] = trap[-1] = 0.5
-    e_sun = solar_spectrum(tuple(fine), solar)
-    cmfs = _cmfs_fine()
-    a = _interpolation_matrix(wl)  # (n_fine, n)
-    if output == "camera":
-        sens = _camera_fine(camera)
-        norm = np.sum(trap * e_sun * sens[1])
-    else:
-        sens = cmfs
-        norm = np.sum(trap * e_sun * cmfs[1])
-    w = (sens * (trap * e_sun)[None, :]) @ a / norm  # (3, n)
-    if output == "linear-srgb":
-        w = _xyz_to_srgb() @ w
-    return w
-
-
-def color_weights(
-    wavelengths_nm: Sequence[float],
-    output: str,
-    camera: str | None = None,
-    solar: str = "flat",
-) -> Float[np.ndarray, "3 n"]:
-    """Linear map from spectral samples to a 3-channel colour, shape (3, n).
-
-    ``channel_k = sum_i w[k, i] * L(lambda_i)`` for ``L`` the spectral radiance
-    per unit extraterrestrial irradiance (1/sr) at ``wavelengths_nm``. The
-    weights are those of the piecewise-linear interpolant of the samples (held
-    constant beyond the end samples) integrated against
-    ``E_sun(lambda) * s_k(lambda)`` with the trapezoid rule on a 1 nm grid over
-    360-830 nm, so a smooth spectrum is integrated accurately (a lambda^-4 sky
-    or a 5778 K Planckian matches ``colour.sd_to_XYZ`` to 0.07 % with 41 bands,
-    0.5 % with 16 bands over 380-780 nm; see the tests).
-
-    Args:
-        wavelengths_nm: strictly increasing sample wavelengths, nm (a static
-            tuple such as :func:`band_wavelengths`).
-        output: ``"xyz"`` (CIE 1931 2 degree), ``"linear-srgb"`` (sRGB primaries,
-            D65 white, ``M_XYZ->sRGB @ XYZ``, no transfer function; values may be
-            negative for saturated colours), or ``"camera"`` (raw R, G, B of the
-            sensitivity set named by ``camera``, see :func:`available_cameras`).
-        camera: colour-science camera name, e.g. ``"Nikon 5100 (NPL)"``, or a
-            :class:`~atmos_jax.CameraResponse` (measured QE curves), required for
-            ``output="camera"``; zero sensitivity outside its table.
-        solar: the illuminant ``E_sun``: ``"flat"`` (equal-energy; colours are
-            then those of ``L`` itself) or ``"astm-g173"`` (the AM0 spectrum, so
-            colours are those of the absolute radiance ``L * E_sun``, up to a
-            constant).
-
-    Normalisation: XYZ (and sRGB) divide by ``integral(E_sun * ybar)``, so a flat
-    ``L = 1 /sr`` gives ``Y = 1``; camera weights divide by
-    ``integral(E_sun * green)``, so a flat ``L`` gives green = 1. Multiply by
-    the exposure / absolute irradiance in the observation model.
-
-    Returns:
-        A fresh float64 ``(3, n)`` NumPy array (cached internally).
-
-    >>> wl = band_wavelengths(41)
-    >>> w = color_weights(wl, "xyz")
-    >>> float((w @ np.ones(41))[1])       # flat spectrum: Y = 1
-    1.0
-    >>> w_cam = color_weights(wl, "camera", camera="Nikon 5100 (NPL)", solar="astm-g173")
-    """
-    if output not in COLOR_OUTPUTS:
-        hint = " (decode encoded 'srgb' values to 'linear-srgb' first)" if output == "srgb" else ""
-        raise ValueError(f"output must be one of {COLOR_OUTPUTS}, got {output!r}{hint}")
-    if output == "camera":
-        if camera is None:
-            raise ValueError("output='camera' needs camera=<a colour-science camera name>")
-    else:
-        camera = None
-    if solar not in ("flat", "astm-g173"):
-        raise ValueError(f"solar must be 'flat' or 'astm-g173', got {solar!r}")
-    wl = _as_wavelength_tuple(wavelengths_nm)
-    return _color_weights_cached(wl, output, camera, solar).copy()

@@ -199,7 +199,7 @@ def _preview(image, model, exposure: float | None, valid):
     import numpy as np
 
     from ._image_io import auto_exposure
-    from ._spectral import xyz_to_srgb_matrix
+    from ._colorimetry import xyz_to_srgb_matrix
 
     arr = np.asarray(image, np.float64)
     if model.spectral == "xyz":

@@ -29,6 +29,7 @@ from ._fit_quality import assess_fit
 from ._model_choice import image_model, is_auto, with_multiple_scattering
 from ._observation import NoiseModel, check_observation, image_observation
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values, parse_free
+from ._photo_calibration import photo_channel_scale
 from ._result import FitResult, ImageFit, provenance
 from ._ssa import apply_ssa
 
@@ -76,10 +77,11 @@ def prepare_image(item_id: str, data, scene, options: dict) -> PreparedImage:
     inputs = load_image_inputs(data, scene, mask=options.get("mask"))
     noise = NoiseModel(kind=options.get("noise", "relative"), rel=float(options.get("rel_noise", 0.02)))
     sc, camera, img = inputs.scene, inputs.camera, inputs.image
-    fixed = {}
+    fixed = sc.site_fixed()  # the observer's altitude and pressure from the scene
     if sc.ground_albedo is not None:
         fixed["ground_albedo"] = sc.ground_albedo
     calibrated = bool(sc.calibrated)
+    channel_scale, calibration_notes = photo_channel_scale(sc, img.pixels.shape[-1])
     dirs = np.asarray(camera.directions(), float)
     valid = np.asarray(camera.valid_mask(), bool)
     sun_cone = float(options.get("sun_cone", 5.0))
@@ -87,9 +89,9 @@ def prepare_image(item_id: str, data, scene, options: dict) -> PreparedImage:
     obs, info = image_observation(img.pixels, dirs, inputs.sun_dir, usable=inputs.usable, camera_valid=valid,
                                   noise=noise, exposure="per-channel" if gains else ("fixed" if calibrated else "global"),
                                   robust=options.get("robust", "none"), max_pixels=int(options.get("max_pixels", 4096)),
-                                  sun_cone_deg=sun_cone, seed=0)
+                                  sun_cone_deg=sun_cone, seed=0, channel_scale=channel_scale)
     view_dirs = np.asarray(obs.view_dirs)[np.asarray(obs.weight).any(axis=1)]
-    notes = []
+    notes = list(calibration_notes)
     ssa = options.get("ssa")
     if ssa == "aeronet":
         raise InputError("ssa 'aeronet' is only for AERONET items", "give a value in (0, 1] or free")
@@ -105,7 +107,7 @@ def prepare_image(item_id: str, data, scene, options: dict) -> PreparedImage:
         notes.append(ssa_note)
     check_observation(obs, len(free), "pixel")
     model = options.get("model", "auto")
-    base, ms_mode = with_multiple_scattering(model, options.get("multiple_scattering", "auto"))
+    base, ms_mode = with_multiple_scattering(model, options.get("multiple_scattering", "auto"), absolute=calibrated)
     if "ground_albedo" in free:
         if ms_mode == "keep" and base.multiple_scattering == "none":
             raise InputError("the ground albedo is free but multiple scattering is off: the albedo acts only "

@@ -33,6 +33,7 @@ from ._io_image import SkyImage, read_mask, validate_image
 from ._model_choice import auto_model, image_model, is_auto, rechoose_at_estimates, with_multiple_scattering
 from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, image_observation
 from ._parameters import parse_free
+from ._photo_calibration import photo_channel_scale
 from ._result import FitResult, ImageFit
 from ._scene import Scene, load_scene
 from ._sky_frames import read_sky_frame
@@ -180,12 +181,13 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     if sc.ground_albedo is not None and "ground_albedo" not in fixed and "albedo" not in fixed:
         fixed["ground_albedo"] = sc.ground_albedo
     calibrated = bool(sc.calibrated)
+    channel_scale, calibration_notes = photo_channel_scale(sc, img.pixels.shape[-1])
     dirs = np.asarray(camera.directions(), float)
     valid = np.asarray(camera.valid_mask(), bool)
     obs, info = image_observation(img.pixels, dirs, data.sun_dir, usable=data.usable, camera_valid=valid,
                                   noise=noise, exposure="per-channel" if gains else ("fixed" if calibrated else "global"),
                                   robust=robust, robust_scale=robust_scale, max_pixels=max_pixels,
-                                  sun_cone_deg=sun_cone_deg, seed=seed)
+                                  sun_cone_deg=sun_cone_deg, seed=seed, channel_scale=channel_scale)
     view_dirs = np.asarray(obs.view_dirs)[np.asarray(obs.weight).any(axis=1)]
     if user_free is None:
         free, free_note = default_free_image(view_dirs, data.sun_dir)
@@ -199,7 +201,7 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
     check_observation(obs, len(free), "pixel")
     if on_checked is not None:
         on_checked()
-    base, ms_mode = with_multiple_scattering(model, multiple_scattering)
+    base, ms_mode = with_multiple_scattering(model, multiple_scattering, absolute=calibrated)
     if "ground_albedo" in free:
         if ms_mode == "keep" and base.multiple_scattering == "none":
             raise InputError("the ground albedo is free but multiple scattering is off: the albedo acts only "
@@ -215,8 +217,11 @@ def fit_image(image, scene=None, *, overrides=None, mask=None, free=None, model=
                                  where="of the fitted samples")
     else:
         mdl = base
-    notes.append("exposure profiled out in closed form (weighted linear least squares) on every residual "
-                 "evaluation" if not calibrated else "calibrated photo: no exposure fitted")
+    if calibrated:
+        notes.extend(calibration_notes)
+    else:
+        notes.append("exposure profiled out in closed form (weighted linear least squares) on every residual "
+                     "evaluation")
     if choice is not None:
         notes.append(choice["note"])
     facts = {"image_shape": list(img.shape), "sun_cone_deg": sun_cone_deg, "scene": sc.to_dict(),

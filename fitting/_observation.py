@@ -239,7 +239,7 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
                       robust_scale: float = 3.0, max_pixels: int = DEFAULT_MAX_PIXELS,
                       sun_cone_deg: float = DEFAULT_SUN_CONE_DEG, horizon_margin_deg: float = 1.0,
                       black_fraction: float = 0.01, seed: int = 0, sigma_calibrated: bool = False,
-                      channel_names=("R", "G", "B")) -> tuple[Observation, ObservationInfo]:
+                      channel_names=("R", "G", "B"), channel_scale=None) -> tuple[Observation, ObservationInfo]:
     """Pixels (H, W, C) and their directions (H, W, 3) -> a padded :class:`Observation`.
 
     ``usable`` (H, W) is the user mask & finite & not saturated (see
@@ -247,7 +247,8 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
     not see, below ``horizon_margin_deg`` of elevation, within ``sun_cone_deg``
     of the sun, and near-black ones (any channel below ``black_fraction`` of
     that channel's median). The rest is subsampled (seeded, uniformly) to at
-    most ``max_pixels`` and padded to exactly ``max_pixels`` rows.
+    most ``max_pixels`` and padded to exactly ``max_pixels`` rows. ``channel_scale`` (C,): the
+    model -> pixel-value factor of a calibrated photo (``fitting._photo_calibration``; default 1).
 
     Raises:
         InputError: fewer than 8 pixels survive the masks.
@@ -287,7 +288,8 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
         flat = np.sort(rng.choice(flat, size=max_pixels, replace=False))
     y = pix.reshape(-1, nch)[flat]
     arrays = {"view_dirs": dirs.reshape(-1, 3)[flat], "sun_dirs": np.broadcast_to(sun, (flat.size, 3)).copy(),
-              "observed": y, "sigma": noise.sigma(y), "weight": np.ones_like(y), "scale": np.ones_like(y)}
+              "observed": y, "sigma": noise.sigma(y), "weight": np.ones_like(y),
+              "scale": np.ones_like(y) * (1.0 if channel_scale is None else np.asarray(channel_scale, float))[None]}
     arrays = pad_rows(arrays, max(int(max_pixels), flat.size))
     used_mask = np.zeros(h * w, bool)
     used_mask[flat] = True

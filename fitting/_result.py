@@ -175,7 +175,8 @@ class FitResult:
         return atmos_jax.Params(**{n: float(v) for n, v in self.estimates.items()})
 
     def fitted_image(self) -> np.ndarray:
-        """(H, W, C) the fitted model rendered over the whole photo, times the fitted exposure (photo fits)."""
+        """(H, W, C) the fitted model rendered over the whole photo in the photo's units: times the fitted
+        exposure and a calibrated photo's channel scale (photo fits)."""
         import atmos_jax
         import jax.numpy as jnp
 
@@ -183,7 +184,8 @@ class FitResult:
             raise ValueError("fitted_image() needs a photo fit (result.image is None)")
         rendered = atmos_jax.render(self.image.camera, jnp.asarray(self.image.sun_dir), self.params(),
                                     self.fit_args.model)
-        return np.asarray(rendered) * np.asarray(self.diagnostics.exposure)[None, None, :]
+        channel_scale = np.asarray(self.fit_args.obs.scale)[0]  # a photo's rows share one scale per channel
+        return np.asarray(rendered) * (np.asarray(self.diagnostics.exposure) * channel_scale)[None, None, :]
 
     def to_dict(self) -> dict:
         """The ``result.json`` object."""

@@ -32,7 +32,7 @@ from ._solar_position import parse_time_utc, solar_position
 __all__ = ["Scene", "load_scene", "COLOR_SPACES", "RADIANCE_UNITS", "refuse_unknown_keys"]
 
 RADIANCE_UNITS = ("W m-2 sr-1 nm-1", "per_toa_irradiance", "relative")
-_KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units",
+_KNOWN = {"sun", "camera", "color", "mask", "calibrated", "radiance_units", "radiometric_factor",
           "toa_spectrum", "airmass", "ground_albedo", "bandwidth_nm", "observer", "frames"}
 _OBSERVER_KEYS = {"altitude_m", "pressure_hpa"}
 _SUN_ANGLE_KEYS = {"zenith_deg", "azimuth_deg"}
@@ -106,6 +106,7 @@ class Scene:
     mask: pathlib.Path | None = None
     calibrated: bool = False
     radiance_units: str | None = None
+    radiometric_factor: tuple | None = None
     toa_spectrum: pathlib.Path | str | None = None
     airmass: float | None = None
     ground_albedo: float | None = None
@@ -133,6 +134,7 @@ class Scene:
             "color": color_to_dict(self), "sensor": self.sensor,
             "mask": str(self.mask) if self.mask is not None else None,
             "calibrated": self.calibrated, "radiance_units": self.radiance_units,
+            "radiometric_factor": list(self.radiometric_factor) if self.radiometric_factor else None,
             "toa_spectrum": str(self.toa_spectrum) if self.toa_spectrum is not None else None,
             "airmass": self.airmass, "ground_albedo": self.ground_albedo, "bandwidth_nm": self.bandwidth_nm,
             "observer": {"altitude_m": self.altitude_m, "pressure_hpa": self.pressure_hpa},
@@ -279,6 +281,28 @@ def _sun(raw: dict, scene: Scene, where: str) -> None:
     scene.sun_zenith_deg, scene.sun_azimuth_deg = float(z), float(a) % 360.0
 
 
+def _radiometric_factor(raw: dict, calibrated: bool, units, where: str):
+    """``radiometric_factor`` (a number or one per channel, > 0): value x factor = radiance in
+    ``radiance_units``; it makes the photo calibrated. None when absent."""
+    if "radiometric_factor" not in raw:
+        return None
+    f = raw["radiometric_factor"]
+    vals = f if isinstance(f, list) else [f]
+    if (not vals or len(vals) not in (1, 3)
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0
+                   for x in vals)):
+        raise InputError(f'{where}: "radiometric_factor" is {json.dumps(f)}, not a positive number or a list of '
+                         "one per channel (R, G, B)", 'write e.g. "radiometric_factor": 0.85 or [0.9, 0.85, 1.1] '
+                         "(pixel value x factor = radiance in radiance_units)")
+    if calibrated is False and "calibrated" in raw:
+        raise InputError(f'{where}: "radiometric_factor" is given but "calibrated" is false',
+                         'drop "calibrated" (a factor makes the photo calibrated) or drop the factor')
+    if units not in ("W m-2 sr-1 nm-1", "per_toa_irradiance"):
+        raise InputError(f'{where}: "radiometric_factor" needs absolute "radiance_units", not {json.dumps(units)}',
+                         'add "radiance_units": "W m-2 sr-1 nm-1" (or "per_toa_irradiance")')
+    return tuple(float(x) for x in vals) * (3 if len(vals) == 1 else 1)
+
+
 def load_scene(path=None, overrides: dict | None = None) -> Scene:
     """Read, merge and validate a scene file.
 
@@ -367,10 +391,12 @@ def load_scene(path=None, overrides: dict | None = None) -> Scene:
     if units is not None and units not in RADIANCE_UNITS:
         raise InputError(f"{where}: unknown radiance_units {units!r}",
                          f"use one of {', '.join(repr(u) for u in RADIANCE_UNITS)}")
+    factor = _radiometric_factor(raw, cal, units, where)
+    cal = cal or factor is not None
     if cal and units is None:
         raise InputError(f'{where}: "calibrated": true needs "radiance_units"',
                          'add "radiance_units": "W m-2 sr-1 nm-1", or set "calibrated": false')
-    scene.calibrated, scene.radiance_units = cal, units
+    scene.calibrated, scene.radiance_units, scene.radiometric_factor = cal, units, factor
 
     albedo = raw.get("ground_albedo")
     if albedo is not None:

@@ -190,3 +190,26 @@ def test_ozone_optical_depth():
     np.testing.assert_allclose(np.asarray(f(jnp.asarray(300.0))), ozone_optical_depth((500.0, 600.0), 300.0), rtol=1e-6)
     g = jax.grad(lambda c: ozone_optical_depth((600.0,), c).sum())(300.0)
     np.testing.assert_allclose(float(g), float(tau[0]) / 300.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("output,camera", [("camera", "Nikon 5100 (NPL)"), ("xyz", None)])
+def test_channel_radiance_factor_gives_the_response_weighted_mean_radiance(output, camera):
+    """F[k] * channel_k equals integral(I s_k) / integral(s_k) for I = L * E_sun, integrated independently
+    on the response table's own wavelengths (not the package's 1 nm grid)."""
+    from atmos_jax import channel_radiance_factor
+
+    wl = band_wavelengths(41)
+    chan = color_weights(wl, output, camera=camera, solar="astm-g173") @ _sky(wl)
+    f = channel_radiance_factor(output, camera)
+    if output == "camera":
+        table = colour.MSDS_CAMERA_SENSITIVITIES[camera]
+        lam, sens = table.wavelengths, table.values.T
+    else:
+        lam, sens = CMFS.wavelengths, CMFS.values.T
+    keep = (lam >= 360) & (lam <= 830)
+    lam, sens = lam[keep], sens[:, keep]
+    radiance = _sky(lam) * solar_spectrum(tuple(lam))  # W m-2 sr-1 nm-1 for L in 1/sr
+    direct = np.array([np.trapezoid(radiance * s, lam) / np.trapezoid(s, lam) for s in sens])
+    np.testing.assert_allclose(f * chan, direct, rtol=0.01)
+    with pytest.raises(ValueError, match="sensor response"):
+        channel_radiance_factor("linear-srgb")
