@@ -18,7 +18,8 @@ at the lowest sun of a band is, for the quadrature, at least as accurate for the
 higher suns. Each result records the rule, the judged item and its sun (``model_choice``).
 
 Resume: ``DIR/.batch/<id>.json`` holds each finished item's input key (the sha256 of its
-data, scene and mask files, kind, time and effective options) and its table rows; a rerun
+data, scene and mask files and of every file the scene names (QE curves, bracket frames, flat
+fields), kind, time and effective options) and its table rows; a rerun
 skips the items whose key is unchanged and whose ``result.json`` exists. Results are written
 when their chunk finishes, so an interrupt loses at most the chunks in flight.
 
@@ -42,7 +43,7 @@ from ._errors import InputError
 from ._files import file_sha256, write_json
 from ._manifest import ManifestItem, manifest_items
 
-__all__ = ["fit_many", "BatchTask", "run_task", "chunk_sizes", "DEFAULT_BATCH_SIZE", "DEFAULT_SUN_BAND_DEG"]
+__all__ = ["fit_many", "input_key", "BatchTask", "run_task", "chunk_sizes", "DEFAULT_BATCH_SIZE", "DEFAULT_SUN_BAND_DEG"]
 
 DEFAULT_BATCH_SIZE = 32
 DEFAULT_SUN_BAND_DEG = 15.0
@@ -154,9 +155,36 @@ def _with_sigma(obs, sigma):
 
 # ----------------------------------------------------------------------------- main side
 
-def _input_key(item: ManifestItem, opts: dict) -> str:
+def _files_named_in_scene(scene) -> list[pathlib.Path]:
+    """Existing files a scene file names (relative to its folder): QE curves, frames, flat fields, masks, ...
+
+    Any string value anywhere in the JSON that names a file counts, so a new file-valued key needs no change
+    here. An unreadable scene gives none (the item's own fit reports it)."""
+    if scene is None or not pathlib.Path(scene).is_file():
+        return []
+    try:
+        raw = json.loads(pathlib.Path(scene).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    found, stack = [], [raw]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, str) and 0 < len(v) < 4096:
+            p = pathlib.Path(scene).parent / v
+            if p.is_file():
+                found.append(p)
+    return sorted(set(found))
+
+
+def input_key(item: ManifestItem, opts: dict) -> str:
+    """The resume key of one item: sha256 over its data, scene and mask files, every file the scene names,
+    its kind and time and the effective fit options (hex)."""
     h = hashlib.sha256()
-    for path in (item.data, item.scene, opts.get("mask")):
+    for path in (item.data, item.scene, opts.get("mask"), *_files_named_in_scene(item.scene)):
         h.update(file_sha256(path).encode() if path is not None and pathlib.Path(path).is_file() else b"-")
     h.update(json.dumps({"kind": item.kind, "time": item.time, "options": opts}, sort_keys=True, default=str).encode())
     return h.hexdigest()
@@ -230,7 +258,7 @@ def fit_many(items, out=None, *, options=None, batch_size: int = DEFAULT_BATCH_S
         if it.error is not None:
             rows[it.id] = [error_row(it.id, it.kind, it.error, time=it.time)]
             continue
-        keys[it.id] = _input_key(it, opts)
+        keys[it.id] = input_key(it, opts)
         done = _finished(out, it.id, keys[it.id]) if (out is not None and resume) else None
         if done is not None:
             rows[it.id] = done

@@ -249,3 +249,20 @@ def test_batch_with_multiple_scattering_equals_single_fits(tmp_path):
             a, b, s = many.diagnostics.values[name], single.diagnostics.values[name], single.diagnostics.std[name]
             assert abs(a - b) <= max(1e-6 * abs(b), 0.02 * s), (name, a, b, s)
             assert many.diagnostics.std[name] == pytest.approx(s, rel=1e-3)
+
+
+def test_resume_key_covers_the_files_a_scene_names(tmp_path):
+    """A changed QE curve (or frame, flat field) named in the scene refits the item; an unrelated file does not."""
+    from fitting._batch import input_key
+    from fitting._manifest import ManifestItem
+
+    (tmp_path / "qe.csv").write_text("wavelength_nm,red,green,blue\n400,0.1,0.2,0.9\n700,0.9,0.2,0.1\n")
+    (tmp_path / "sky.exr").write_bytes(b"pixels")
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"sun": SUN, "color": {"space": "camera", "response": "qe.csv"}}))
+    item = ManifestItem(id="a", kind="image", data=tmp_path / "sky.exr", scene=scene)
+    key = input_key(item, {})
+    (tmp_path / "other.csv").write_text("x")
+    assert input_key(item, {}) == key
+    (tmp_path / "qe.csv").write_text("wavelength_nm,red,green,blue\n400,0.1,0.2,0.8\n700,0.9,0.2,0.1\n")
+    assert input_key(item, {}) != key
