@@ -34,9 +34,9 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import (MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, FitArgs, LSQSolution,
-                             MSLinearization, make_solver, ms_update_arrays, residuals, zero_ms_linearization)
+from ._least_squares import FitArgs, MSLinearization, residuals, zero_ms_linearization
 from ._observation import Observation
+from ._solve import MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, LSQSolution, make_solver, ms_update_arrays
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
            "batch_solve_function", "n_batch_devices"]
@@ -117,12 +117,12 @@ def _solve_many(theta0, args, solver, max_steps):
 #: the jitted, vmapped solve (module level: one trace and compile per batch structure; the trace count
 #: is kept by equinox's ``assert_max_traces`` wrapper, read with ``eqx.debug.get_num_traces``)
 batch_solve_function = eqx.filter_jit(eqx.debug.assert_max_traces(_solve_many, max_traces=None))
-#: the vmapped multiple-scattering expansion update (``fitting._least_squares.ms_update_arrays``)
+#: the vmapped multiple-scattering expansion update (``fitting._solve.ms_update_arrays``)
 _batch_ms_update = eqx.filter_jit(jax.vmap(ms_update_arrays))
 
 
 def _solve_expanded(theta0, args, opt, max_steps):
-    """The batch with multiple scattering: the single fit's outer iterations (``fitting._least_squares``,
+    """The batch with multiple scattering: the single fit's outer iterations (``fitting._solve``,
     ``_solve_from``), vmapped. Every item is re-expanded at its own solution until its expansion no longer
     moves its residuals; items done early are solved again from their own solution (an LM that stops at
     once). Returns (value, result, steps, cost, stacked args with the expansion at value)."""
@@ -167,11 +167,11 @@ def solve_batch(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 1
         args: stacked FitArgs (leading axis B on every array leaf).
         theta0: (B, n) starts in the solver's coordinates.
         solver: ``lm`` (Levenberg-Marquardt, per-item damping), ``dogleg`` or ``gauss-newton``;
-            rtol, atol, max_steps: as for the single solve (:func:`fitting._least_squares.solve`).
+            rtol, atol, max_steps: as for the single solve (:func:`fitting._solve.solve`).
         shard: split the batch axis over the devices (None: when there are several).
 
     Returns:
-        One :class:`~fitting._least_squares.LSQSolution` per item (the same fields a single solve gives).
+        One :class:`~fitting._solve.LSQSolution` per item (the same fields a single solve gives).
     """
     if not jax.config.jax_enable_x64:
         raise RuntimeError("fitting needs float64: call jax.config.update('jax_enable_x64', True) first")

@@ -28,10 +28,11 @@ import atmos_jax
 from ._diagnostics import diagnose, linearize
 from ._errors import InputError
 from ._fit_quality import assess_fit
-from ._least_squares import make_args, solve
+from ._least_squares import make_args
 from ._observation import NoiseModel, check_observation
 from ._parameters import DEFAULT_FIXED, DEFAULT_START, PARAMETER_ORDER, FreeParameters, canonical_values, parse_free
 from ._result import FitResult, provenance
+from ._solve import solve
 
 __all__ = ["fit_observation", "require_float64", "sigma_source", "DEFAULT_FREE_IMAGE", "DEFAULT_FREE_ABSOLUTE",
            "DEFAULT_FREE_RELATIVE", "WHY_FIXED_IMAGE", "WHY_FIXED_IMAGE_G", "WHY_FIXED_SPECTRA"]

@@ -289,7 +289,7 @@ def image_observation(pixels, view_dirs, sun_dir, *, usable, saturated=None, cam
     y = pix.reshape(-1, nch)[flat]
     arrays = {"view_dirs": dirs.reshape(-1, 3)[flat], "sun_dirs": np.broadcast_to(sun, (flat.size, 3)).copy(),
               "observed": y, "sigma": noise.sigma(y), "weight": np.ones_like(y),
-              "scale": np.ones_like(y) * (1.0 if channel_scale is None else np.asarray(channel_scale, float))[None]}
+              "scale": np.ones_like(y) * (1.0 if channel_scale is None else np.asarray(channel_scale, float)[None])}
     arrays = pad_rows(arrays, max(int(max_pixels), flat.size))
     used_mask = np.zeros(h * w, bool)
     used_mask[flat] = True

@@ -6,6 +6,7 @@ import optimistix as optx
 import pytest
 
 import fitting._least_squares as lsq
+import fitting._solve as solver
 from fitting import NoiseModel, fit_image
 
 from ._synthetic import BUDGET, noisy_sky, scene, fit_model, truth_params
@@ -41,8 +42,8 @@ def test_uncertainty_calibration_over_seeds():
 
 
 def test_second_fit_of_same_shape_does_not_retrace(monkeypatch):
-    traced = eqx.debug.assert_max_traces(lsq._solve_arrays, max_traces=1)
-    monkeypatch.setattr(lsq, "_solve_arrays", traced)
+    traced = eqx.debug.assert_max_traces(solver.solve_arrays, max_traces=1)
+    monkeypatch.setattr(solver, "solve_arrays", traced)
     r1 = _fit("fisheye", seed=2)
     r2 = _fit("fisheye", seed=3)
     assert r1.status == r2.status == "converged"
@@ -80,9 +81,9 @@ def test_c_and_K_free_reports_degeneracy():
 
 
 def test_result_words_for_solver_codes():
-    assert lsq.result_message(optx.RESULTS.successful) == "converged"
-    assert "maximum number of steps" in lsq.result_message(optx.RESULTS.nonlinear_max_steps_reached)
-    assert lsq.result_message(optx.RESULTS.nonlinear_divergence).startswith("failed")
+    assert solver.result_message(optx.RESULTS.successful) == "converged"
+    assert "maximum number of steps" in solver.result_message(optx.RESULTS.nonlinear_max_steps_reached)
+    assert solver.result_message(optx.RESULTS.nonlinear_divergence).startswith("failed")
 
 
 def test_robust_transform_matches_the_loss():

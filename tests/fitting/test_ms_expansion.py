@@ -1,4 +1,4 @@
-"""The solver's first-order expansion of the multiple-scattered part (``fitting._least_squares``).
+"""The solver's first-order expansion of the multiple-scattered part (``fitting._solve``).
 
 With multiple scattering on, ``solve`` iterates on problems whose multiple-scattered part is its
 expansion about the last estimates (``MSLinearization``). At the expansion point the values and
@@ -14,6 +14,7 @@ import pytest
 
 import atmos_jax as aj
 import fitting._least_squares as lsq
+import fitting._solve as solver
 from fitting._fit import fit_observation
 from fitting._observation import spectra_observation
 from fitting._parameters import DEFAULT_FIXED, DEFAULT_START, FreeParameters
@@ -54,7 +55,7 @@ def problem():
 def test_expansion_is_exact_at_its_point(problem):
     _, _, _, args, theta0 = problem
     theta = theta0 + jnp.asarray([0.3, -0.2, 0.1])
-    lin, cost, _ = lsq.ms_linearization(theta, args)
+    lin, cost, _ = solver.ms_linearization(theta, args)
     expanded = args.with_ms_linear(lin)
     value_and_jacobian = eqx.filter_jit(lambda t, a: (lsq.predicted_radiance(t, a),
                                                        jax.jacfwd(lsq.predicted_radiance)(t, a)))
@@ -71,7 +72,7 @@ def test_expansion_is_exact_at_its_point(problem):
 
 def test_solve_reaches_the_whole_models_optimum(problem):
     _, _, _, args, theta0 = problem
-    sol = lsq.solve(args, np.asarray(theta0))
+    sol = solver.solve(args, np.asarray(theta0))
     assert sol.success, sol.status
     ref = eqx.filter_jit(lambda t, a: optx.least_squares(lsq.residuals, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10),
                                                          t, args=a, max_steps=200, throw=False))(theta0, args)
