@@ -41,7 +41,7 @@ import numpy as np
 
 from ._errors import InputError
 from ._files import file_sha256, write_json
-from ._manifest import ManifestItem, manifest_items
+from ._manifest import ManifestItem, files_named_in_scene, manifest_items
 
 __all__ = ["fit_many", "input_key", "BatchTask", "run_task", "chunk_sizes", "DEFAULT_BATCH_SIZE", "DEFAULT_SUN_BAND_DEG"]
 
@@ -155,36 +155,11 @@ def _with_sigma(obs, sigma):
 
 # ----------------------------------------------------------------------------- main side
 
-def _files_named_in_scene(scene) -> list[pathlib.Path]:
-    """Existing files a scene file names (relative to its folder): QE curves, frames, flat fields, masks, ...
-
-    Any string value anywhere in the JSON that names a file counts, so a new file-valued key needs no change
-    here. An unreadable scene gives none (the item's own fit reports it)."""
-    if scene is None or not pathlib.Path(scene).is_file():
-        return []
-    try:
-        raw = json.loads(pathlib.Path(scene).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    found, stack = [], [raw]
-    while stack:
-        v = stack.pop()
-        if isinstance(v, dict):
-            stack.extend(v.values())
-        elif isinstance(v, list):
-            stack.extend(v)
-        elif isinstance(v, str) and 0 < len(v) < 4096:
-            p = pathlib.Path(scene).parent / v
-            if p.is_file():
-                found.append(p)
-    return sorted(set(found))
-
-
 def input_key(item: ManifestItem, opts: dict) -> str:
     """The resume key of one item: sha256 over its data, scene and mask files, every file the scene names,
     its kind and time and the effective fit options (hex)."""
     h = hashlib.sha256()
-    for path in (item.data, item.scene, opts.get("mask"), *_files_named_in_scene(item.scene)):
+    for path in (item.data, item.scene, opts.get("mask"), *files_named_in_scene(item.scene)):
         h.update(file_sha256(path).encode() if path is not None and pathlib.Path(path).is_file() else b"-")
     h.update(json.dumps({"kind": item.kind, "time": item.time, "options": opts}, sort_keys=True, default=str).encode())
     return h.hexdigest()

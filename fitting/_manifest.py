@@ -27,16 +27,18 @@ import csv
 import dataclasses
 import difflib
 import glob
+import json
 import pathlib
 
 from ._errors import InputError
+from ._io_raw import MOSAIC_EXTENSIONS, RAW_EXTENSIONS
 
-__all__ = ["ManifestItem", "read_manifest", "manifest_items", "KINDS", "REQUIRED_COLUMNS", "OPTION_COLUMNS",
+__all__ = ["ManifestItem", "read_manifest", "manifest_items", "files_named_in_scene", "KINDS", "REQUIRED_COLUMNS", "OPTION_COLUMNS",
            "parse_option"]
 
 KINDS = ("image", "spectrum", "aeronet")
 REQUIRED_COLUMNS = ("id", "kind", "data", "scene")
-IMAGE_EXTENSIONS = (".exr", ".hdr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
+IMAGE_EXTENSIONS = (".exr", ".hdr", ".tif", ".tiff", ".png", ".jpg", ".jpeg") + MOSAIC_EXTENSIONS + RAW_EXTENSIONS
 DATA_KINDS = {**{e: "image" for e in IMAGE_EXTENSIONS}, ".csv": "spectrum", ".alm": "aeronet", ".ppl": "aeronet"}
 
 
@@ -211,10 +213,39 @@ def _item(cells: dict, lineno: int, base: pathlib.Path, seen: set) -> ManifestIt
                         options=options, line=lineno)
 
 
+def files_named_in_scene(scene) -> list[pathlib.Path]:
+    """Existing files a scene file names (relative to its folder): QE curves, frames, flat fields, masks, ...
+
+    Any string value anywhere in the JSON that names a file counts, so a new file-valued key needs no change
+    here. An unreadable scene gives none (the item's own fit reports it)."""
+    if scene is None or not pathlib.Path(scene).is_file():
+        return []
+    try:
+        raw = json.loads(pathlib.Path(scene).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    found, stack = [], [raw]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, str) and 0 < len(v) < 4096:
+            p = pathlib.Path(scene).parent / v
+            if p.is_file():
+                found.append(p)
+    return sorted(set(found))
+
+
 def _case_folder(folder: pathlib.Path) -> ManifestItem:
     scene = folder / "scene.json"
+    named = {p.resolve() for p in files_named_in_scene(scene)}  # QE curves, masks, flat fields, frames
     data = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in DATA_KINDS
-                  and p.name != "scene.json")
+                  and p.name != "scene.json" and p.resolve() not in named)
+    frames = _first_frame(scene)
+    if frames is not None:  # an exposure bracket: the item's image is its first frame
+        data = [frames]
     if len(data) != 1:
         found = ", ".join(p.name for p in data) or "none"
         return ManifestItem(id=folder.name, kind="", data=None, scene=None, error=f"case folder {folder} needs exactly "
@@ -224,6 +255,16 @@ def _case_folder(folder: pathlib.Path) -> ManifestItem:
         return ManifestItem(id=folder.name, kind=kind, data=data[0], scene=None,
                             error=f"case folder {folder} has no scene.json; fix: add the scene file")
     return ManifestItem(id=folder.name, kind=kind, data=data[0], scene=scene if scene.is_file() else None)
+
+
+def _first_frame(scene: pathlib.Path):
+    """The first frame file of a scene's exposure bracket (``frames``), or None."""
+    try:
+        frames = json.loads(scene.read_text(encoding="utf-8")).get("frames")
+        path = scene.parent / frames[0]["file"]
+    except (OSError, ValueError, AttributeError, TypeError, KeyError, IndexError):
+        return None
+    return path if path.is_file() else None
 
 
 def manifest_items(source) -> list[ManifestItem]:

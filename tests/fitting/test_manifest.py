@@ -92,3 +92,23 @@ def test_case_folders_and_globs(tmp_path):
     assert [i.id for i in manifest_items(tmp_path / "cases" / "day1")] == ["day1"]
     with pytest.raises(InputError, match="holds no case folder"):
         manifest_items(str(tmp_path / "nothing*"))
+
+
+def test_case_folders_ignore_the_files_their_scene_names_and_take_a_brackets_first_frame(tmp_path):
+    import json
+
+    one = tmp_path / "cam" / "a"
+    one.mkdir(parents=True)
+    for name in ("sky.dng", "qe.csv", "mask.png", "flat.npy"):
+        (one / name).write_bytes(b"x")
+    (one / "scene.json").write_text(json.dumps({"color": {"space": "camera", "response": "qe.csv"},
+                                                "mask": "mask.png", "flat_field": "flat.npy"}))
+    br = tmp_path / "cam" / "b"
+    br.mkdir()
+    for name in ("f1.npy", "f2.npy", "f3.npy"):
+        (br / name).write_bytes(b"x")
+    (br / "scene.json").write_text(json.dumps({"frames": [{"file": "f2.npy", "exposure_s": 0.01},
+                                                          {"file": "f1.npy", "exposure_s": 0.1}]}))
+    items = {it.id: it for it in manifest_items(tmp_path / "cam")}
+    assert items["a"].error is None and items["a"].kind == "image" and items["a"].data.name == "sky.dng"
+    assert items["b"].error is None and items["b"].data.name == "f2.npy"
