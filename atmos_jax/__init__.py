@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "_auto": ("candidate_models", "choose_model", "MAX_FACTOR", "MS_LADDER", "MS_REFERENCE", "reference_model", "relative_cost", "scene_sample",),
+    "_auto": ("candidate_models", "choose_model", "MAX_FACTOR", "MS_LADDER", "MS_REFERENCE", "POLARIZATION_REFERENCE", "reference_model", "relative_cost", "scene_sample",),
     "_export_cache": ("export_cache_dir", "forget_loaded_programs", "persistent_call", "source_fingerprint",),
     "_image_io": ("auto_exposure", "encode_srgb", "new_file_mode", "OutputExistsError", "write_atomic", "write_exr",
                   "write_png_srgb", "write_text_atomic",),
@@ -68,7 +68,7 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real imports
-    from ._auto import candidate_models, choose_model, MAX_FACTOR, MS_LADDER, MS_REFERENCE, reference_model, relative_cost, scene_sample  # noqa: F401
+    from ._auto import candidate_models, choose_model, MAX_FACTOR, MS_LADDER, MS_REFERENCE, POLARIZATION_REFERENCE, reference_model, relative_cost, scene_sample  # noqa: F401
     from ._export_cache import export_cache_dir, forget_loaded_programs, persistent_call, source_fingerprint  # noqa: F401
     from ._image_io import (auto_exposure, encode_srgb, new_file_mode, OutputExistsError, write_atomic,  # noqa: F401
                             write_exr, write_png_srgb, write_text_atomic)

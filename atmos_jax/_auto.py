@@ -7,7 +7,8 @@ scene's own view directions against a reference with all the physics
 converged successive-orders multiple-scattering solve), after a per-channel
 exposure factor where the exposure is unknown. Two stages share the budget:
 the multiple-scattering solver (from none up a ladder of stream/mode/order
-counts) and the single-scattering quadrature (geometry x view-node count, in
+counts; each rung with ``base.polarization``, or scalar then polarized with
+``polarization="auto"``; the reference multiple scattering is polarized) and the single-scattering quadrature (geometry x view-node count, in
 order of a cost model calibrated on CPU timings: plane-parallel node ~ 0.6 of
 a spherical node; a geometry is skipped outright when its most accurate
 candidate already fails). The chosen pair is verified once as one model.
@@ -37,7 +38,7 @@ from ._multiple import multiple_scattering_radiance
 from ._sky import sky_radiance, to_channels
 
 __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample", "MS_REFERENCE",
-           "MS_LADDER", "MAX_FACTOR"]
+           "MS_LADDER", "MAX_FACTOR", "POLARIZATION_REFERENCE"]
 
 #: Cost of one view node relative to a spherical node (measured, ``benchmarks/results/summary.md``:
 #: 512x512 RGB float32 on a 2-core CPU, plane-parallel 0.5-0.8 of spherical at 4-64 nodes; a
@@ -48,6 +49,9 @@ _PER_PIXEL_OVERHEAD_NODES = 3.0
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
 #: 0.3-0.55 % at most (horizon views) over fisheye skies of turbidity 2-4, sun zenith 20-75 deg.
 MS_REFERENCE = "sos:12,24,24,24,61"
+#: The reference's polarization: the Rayleigh phase matrix in the multiple scattering (all the physics; the scalar
+#: kernel misses it by 1.6-1.9 % RMS at 400 nm, 0.7 % at 550 nm over skies of sun zenith 30-70 deg, default aerosol).
+POLARIZATION_REFERENCE = "rayleigh"
 #: Multiple-scattering settings tried, cheapest first (``"none"`` = single scattering only).
 MS_LADDER = ("none", "sos-fast", "sos:6,12,12,12,31", "sos", "sos:8,16,16,16,46")
 #: The maximum relative error may reach this multiple of the (RMS) tolerance.
@@ -173,47 +177,53 @@ def _judged_errors(value, total, exposure_free):
     return _errors(_profiled(value, total) if exposure_free else value, total)
 
 
-def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dtype, exposure_free, ladder):
-    """The cheapest multiple-scattering setting of ``ladder`` whose error, with the reference single
-    scattering, stays under ``budget`` (rms) and ``MAX_FACTOR * budget`` (max) against the reference total."""
+def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dtype, exposure_free, ladder,
+                               polarizations):
+    """The cheapest multiple-scattering setting of ``ladder`` (each rung with each of ``polarizations``, in
+    order) whose error, with the reference single scattering, stays under ``budget`` (rms) and
+    ``MAX_FACTOR * budget`` (max) against the reference total (polarized multiple scattering)."""
     if ladder == ():  # "off": single scattering judged alone
-        return dict(multiple_scattering="none", error_max=0.0, error_rms=0.0, value=0.0), [], single_ref
+        return (dict(multiple_scattering="none", polarization=base.polarization, error_max=0.0, error_rms=0.0,
+                     value=0.0), [], single_ref)
     bands = tuple(base.band_wavelengths_nm)
     mu_v, cos_t = views[:, 2], np.clip(views @ sun, -1.0, 1.0)
     with jax.enable_x64(True):
         ms_ref = np.asarray(_diffuse(jnp.asarray(mu_v), jnp.asarray(cos_t), jnp.asarray(sun[2]),
-                                     params.astype(jnp.float64), base.replace(multiple_scattering=MS_REFERENCE),
+                                     params.astype(jnp.float64),
+                                     base.replace(multiple_scattering=MS_REFERENCE, polarization=POLARIZATION_REFERENCE),
                                      bands))
     total = single_ref + ms_ref
     tried, chosen, values = [], None, {}
-    for name in ladder:
+    rungs = [(name, pol) for name in ladder for pol in ((base.polarization,) if name == "none" else polarizations)]
+    for name, pol in rungs:
         ms = 0.0
         if name != "none":
             ms = np.asarray(_diffuse(jnp.asarray(mu_v, dtype), jnp.asarray(cos_t, dtype), jnp.asarray(sun[2], dtype),
-                                     params.astype(dtype), base.replace(multiple_scattering=name), bands), np.float64)
+                                     params.astype(dtype), base.replace(multiple_scattering=name, polarization=pol),
+                                     bands), np.float64)
         emax, erms = _judged_errors(single_ref + ms, total, exposure_free)
-        rec = dict(multiple_scattering=name, error_max=emax, error_rms=erms)
+        rec = dict(multiple_scattering=name, polarization=pol, error_max=emax, error_rms=erms)
         tried.append(rec)
-        values[name] = ms
+        values[name, pol] = ms
         if erms <= budget and emax <= MAX_FACTOR * budget:
             chosen = rec
             break
     if chosen is None:
         chosen = min(tried, key=lambda r: r["error_rms"])
     # the chosen term's values (in the model's channels) travel with it: the verification reuses them
-    return dict(chosen, value=values[chosen["multiple_scattering"]]), tried, total
+    return dict(chosen, value=values[chosen["multiple_scattering"], chosen["polarization"]]), tried, total
 
 
 def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int = 256, safety: float = 0.8,
                  dtype=jnp.float32, candidates=None, reference=None, multiple_scattering: str = "auto",
-                 multiple_scattering_share: float = 0.5):
+                 multiple_scattering_share: float = 0.5, polarization: str = "keep"):
     """The cheapest configuration whose error on the scene's sample stays under ``tolerance``.
 
     The error is that of the radiance a fit compares with the data: relative to a
     reference with all the physics (spherical shell, nested sun-path quadrature,
     256 x 128 view/sun nodes, float64, plus the converged successive-orders solve
     :data:`MS_REFERENCE` for light scattered more than once and reflected by the
-    ground), in the model's own channels, after a per-channel exposure factor
+    ground, with the Rayleigh phase matrix: :data:`POLARIZATION_REFERENCE`), in the model's own channels, after a per-channel exposure factor
     when the scene's ``exposure_free`` is true (an uncalibrated photo), on the
     scene's sampled directions. A configuration meets ``tolerance`` when its RMS
     relative error stays under ``tolerance`` and its maximum under
@@ -246,6 +256,8 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
             ``"off"``: single scattering judged against the single-scattering reference alone (the
             quadrature's own error, with the whole budget; for studies of the quadrature, not for fits).
         multiple_scattering_share: the share of the budget given to the multiple-scattering stage.
+        polarization: ``"keep"`` (every rung with ``base.polarization``, judged) or ``"auto"`` (each rung
+            scalar, then polarized: ``Model.polarization`` chosen like the solver).
 
     Returns:
         ``(model, info)`` with ``info = dict(error_max, error_rms, ok, tolerance, n_samples,
@@ -266,6 +278,9 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         ladder = MS_LADDER if multiple_scattering == "auto" else tuple(m for m in MS_LADDER if m != "none")
     else:
         ladder = tuple(multiple_scattering)
+    if polarization not in ("keep", "auto"):
+        raise ValueError(f"choose_model(polarization=...) must be 'keep' or 'auto', got {polarization!r}")
+    polarizations = (base.polarization,) if polarization == "keep" else ("none", "rayleigh")
     single = base.replace(multiple_scattering="none")
     ref_model = reference_model(single) if reference is None else reference.replace(multiple_scattering="none")
     with jax.enable_x64(True):
@@ -277,7 +292,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     ms_budget = 0.0 if ladder == () else multiple_scattering_share * budget
     ss_budget = budget - ms_budget
     ms_chosen, ms_tried, total = _multiple_scattering_stage(sun, views, params, single, single_ref, ms_budget,
-                                                               dtype, exposure_free, ladder)
+                                                               dtype, exposure_free, ladder, polarizations)
     ms_extra = total - single_ref  # the reference multiple scattering, added to every single-scattering candidate
     cands = sorted(candidate_models(single) if candidates is None else
                    [c.replace(multiple_scattering="none") for c in candidates], key=relative_cost)
@@ -310,7 +325,8 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     if chosen is None:
         chosen = min(tried, key=lambda r: r["error_max"])
     tried.sort(key=lambda r: r["relative_cost"])
-    model = chosen["model"].replace(multiple_scattering=ms_chosen["multiple_scattering"])
+    model = chosen["model"].replace(multiple_scattering=ms_chosen["multiple_scattering"],
+                                    polarization=ms_chosen["polarization"])
     # the chosen pair, verified as one model. The model's radiance is the single-scattering quadrature
     # plus the multiple-scattering term (channels are linear in the spectrum), and that term depends on
     # the geometry (the beam's air mass) but not on the view nodes: with the geometry the term was judged
@@ -329,15 +345,17 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         tolerance=tolerance,
         n_samples=int(views.shape[0]),
         exposure_free=exposure_free,
-        reference=ref_model.replace(multiple_scattering=MS_REFERENCE if ladder else "none"),
+        reference=ref_model.replace(multiple_scattering=MS_REFERENCE if ladder else "none",
+                                    polarization=POLARIZATION_REFERENCE if ladder else ref_model.polarization),
         rule=(f"cheapest configuration with rms relative error <= tolerance and max <= {MAX_FACTOR:g} x tolerance "
               "on the sampled directions against a reference with all the physics (spherical, nested-quadrature "
               "256x128-node float64 single scattering"
-              + (f" + {MS_REFERENCE} multiple scattering)" if ladder else "; multiple scattering off)")
+              + (f" + {MS_REFERENCE} polarized multiple scattering)" if ladder else "; multiple scattering off)")
               + (", after a per-channel exposure factor" if exposure_free else "")),
         single_scattering_error=dict(error_max=chosen["error_max"], error_rms=chosen["error_rms"]),
         candidates=tried,
         multiple_scattering=dict(chosen=ms_chosen["multiple_scattering"], reference=MS_REFERENCE,
+                                 polarization=ms_chosen["polarization"], reference_polarization=POLARIZATION_REFERENCE,
                                  error_max=ms_chosen["error_max"], error_rms=ms_chosen["error_rms"],
                                  candidates=ms_tried),
     )

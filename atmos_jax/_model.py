@@ -71,12 +71,16 @@ class Model:
             ``"spectrum"``; solar-weighted colours otherwise).
         multiple_scattering: ``"none"`` or a multiple-scattering approximation
             (see ``atmos_jax._multiple``).
-        polarization: ``"none"`` (scalar orders >= 2) or ``"rayleigh"``: the SOS carries the
+        polarization: ``"rayleigh"`` (default) or ``"none"`` (scalar orders >= 2). ``"rayleigh"``: the SOS carries the
             Stokes ``Q, U`` of the Rayleigh phase matrix (modes m = 0-2; aerosol and ground do not
             polarize; ``atmos_jax._sos_vector``) and returns ``I``. Only multiple scattering changes
             (single scattering of unpolarized sunlight is exact either way): against the
-            Coulson/Natraj tables 0.3 % RMS instead of 2.8 % (tau 0.1) and 0.2 % instead of 4.9 % (tau 0.25)
-            with ``"sos"``. No effect with ``multiple_scattering="none"``.
+            Coulson/Natraj tables 0.18 % RMS instead of 2.8 % (tau 0.1) and 0.19 % instead of 4.9 % (tau 0.25)
+            with ``"sos"``. No effect with ``multiple_scattering="none"``. The default because the scalar
+            kernel misses the polarized reference by 1.0 % RMS (``choose_model`` of a 400/550/700 nm sky,
+            sun zenith 50 deg: above the whole 1 % tolerance of a fit at every solver size); it costs
+            1.7x the forward time of a 64-band ``sos`` spectrum and +30 % compile of its gradient
+            (``benchmarks/bench_polarization.py``).
         ozone: absorb in the Chappuis band with ``Params.ozone_du``.
         differentiate_nodes: ``True`` (default): derivatives are exact for the
             computed value, including the motion of the view nodes with the
@@ -106,7 +110,7 @@ class Model:
     camera: str | None = None
     solar: Literal["flat", "astm-g173"] = "flat"
     multiple_scattering: str = "none"
-    polarization: Literal["none", "rayleigh"] = "none"
+    polarization: Literal["none", "rayleigh"] = "rayleigh"
     ozone: bool = False
     differentiate_nodes: bool = True
 

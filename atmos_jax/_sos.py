@@ -49,8 +49,15 @@ Method (scalar radiative transfer, Chandrasekhar 1950; Lenoble 1985, ch. 6):
   the value toward it; the ``sos`` error at g 0.95 is dominated by the same
   mode truncation (see ``G_MAX`` in ``atmos_jax._params``).
 
-Assumptions / limits: scalar (no polarization: the Coulson tables include it,
-costing up to ~1-2 % for Rayleigh at tau 0.25); plane-parallel diffuse field
+Polarization (``polarization="rayleigh"``, ``atmos_jax._sos_vector``): the Stokes ``Q, U`` of the
+modes ``m < 3`` travel as extra channels beside ``I`` (same transport matrices, sources, order series
+and output integration; only ``I`` is returned), coupled by the Rayleigh phase matrix; aerosol and
+ground do not polarize.
+
+Assumptions / limits: against the exact (vector) Coulson/Natraj Rayleigh tables ``sos`` is <= 0.20 % RMS
+for tau 0.02-0.25, albedo 0-0.8 (0.18 % at tau 0.1, 0.19 % at 0.25; max 1.1 %, horizon views under a low
+sun; 0.57 % at tau 1) with ``polarization="rayleigh"``, 2.8 % and 4.9 % scalar (``"none"``); aerosol treated as non-polarizing (its P11 only; not measured
+against a polarized aerosol reference); plane-parallel diffuse field
 (the view-ray path curvature is ignored for orders >= 2; the sun beam is
 pseudo-spherical); the level altitudes assume the nominal 8 km / 1.2 km scale
 heights (other heights are integrated correctly but less finely);
@@ -211,9 +218,20 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig, pol=None):
     return jnp.sum(wt_t * top + wt_b * bot, axis=2)  # (B, M, O)
 
 
-def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig):
+def _horizon_factor(tau_total, mu):
+    """``1 - exp(-tau / mu)`` (B, len(mu)): the view-path shape of a thin layer's diffuse radiance (> 0 for tau > 0)."""
+    x = jnp.maximum(tau_total, 1e-12)[:, None] / jnp.maximum(mu, 1e-4)[None, :]
+    return -jnp.expm1(-x)
+
+
+def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig, tau_total):
     """Interpolate (B, M, O) to views: linear in elevation, ``sum_m I^m cos(m phi)`` -> (P, B), clamped at 0.
 
+    What is interpolated is ``I^m / (1 - exp(-tau / mu))`` (``tau_total``: (B,) scaled column optical
+    depth), smooth down to the horizon, where ``I^m`` itself rises steeply over the last degrees for a
+    thin atmosphere (Coulson/Natraj tau 0.02, ground albedo 0.8, ``"sos"``, polarized: the views at
+    mu = 0.02 (1.1 deg) miss by 4.6 % RMS linear in ``I``, 0.6 % this way; all views 1.4 % -> 0.19 %).
+    The factor is ~1 for optically thick paths.
     The clamp removes the negative ringing of the azimuth series truncated at ``n_modes``
     (module docstring: where and how large); ``jnp.maximum`` has derivative 0 where it clamps.
     """
@@ -222,7 +240,10 @@ def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig):
     s = e / t["d_elev"]
     i0 = jnp.clip(jnp.floor(s), 0, cfg.n_out - 2).astype(jnp.int32)
     fr = jnp.clip(s - i0, 0.0, 1.0)
-    vals = Im[:, :, i0] * (1.0 - fr) + Im[:, :, i0 + 1] * fr  # (B, M, P)
+    f_out = _horizon_factor(tau_total, jnp.asarray(t["mu_out"], Im.dtype))[:, None, :]  # (B, 1, O)
+    Ir = Im / f_out
+    f_v = _horizon_factor(tau_total, jnp.clip(mu_v, 0.0, 1.0))[:, None, :]  # (B, 1, P)
+    vals = (Ir[:, :, i0] * (1.0 - fr) + Ir[:, :, i0 + 1] * fr) * f_v  # (B, M, P)
     cheb = [jnp.ones_like(cos_raz), cos_raz]
     for _ in range(2, cfg.n_modes):
         cheb.append(2.0 * cos_raz * cheb[-1] - cheb[-2])
@@ -314,7 +335,7 @@ def diffuse_radiance_layered(
         pol = rayleigh_depolarization_ratio(jnp.asarray(rayleigh_gamma, dtype)) * safe_div(tau_r, dtau, 0.0)
     Im = _sos_ground(dtau, Y, slant, jnp.clip(mu0, -1.0, 1.0), jnp.asarray(albedo, dtype), config, pol)
     mu_v = jnp.asarray(mu_v, dtype)
-    out = _to_directions(Im, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config)
+    out = _to_directions(Im, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config, jnp.sum(dtau, axis=1))
     return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
 
 

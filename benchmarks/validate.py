@@ -63,7 +63,9 @@ def params_from_truth(d) -> aj.Params:
 
 
 def _model(ms, wl):
-    return aj.Model(spectral="spectrum", wavelengths_nm=tuple(wl), geometry="plane-parallel", multiple_scattering=ms, nodes=SS_NODES)
+    # DISORT solves the scalar equation: the like-for-like model is the scalar one (polarization="none")
+    return aj.Model(spectral="spectrum", wavelengths_nm=tuple(wl), geometry="plane-parallel", multiple_scattering=ms,
+                    nodes=SS_NODES, polarization="none")
 
 
 @jax.jit
@@ -162,9 +164,9 @@ def coulson(shared, taus):
     rows = []
     t0 = load_coulson(shared, taus[0])
     MU, PHI = np.meshgrid(t0["mu"], np.deg2rad(t0["phi_deg"]), indexing="ij")
-    for ms in ("sos-fast", "sos"):
+    for ms, pol in [(ms, pol) for ms in ("sos-fast", "sos") for pol in ("none", "rayleigh")]:
         cfg = sos_config(ms)
-        f = jax.jit(jax.vmap(lambda tau, m0, a: aj_homog(tau, m0, MU.ravel(), PHI.ravel(), a, cfg), in_axes=(None, 0, None)))
+        f = jax.jit(jax.vmap(lambda tau, m0, a: aj_homog(tau, m0, MU.ravel(), PHI.ravel(), a, cfg, pol), in_axes=(None, 0, None)))
         for tau in taus:
             t = load_coulson(shared, tau)
             for ia, a in enumerate(t["albedo"]):
@@ -172,15 +174,15 @@ def coulson(shared, taus):
                 ref = t["I"][ia].reshape(7, -1) / np.pi
                 e = np.asarray(ss + msr) / ref - 1
                 es = np.asarray(ss) / ref - 1
-                rows.append(dict(tau=tau, albedo=float(a), config=ms, rms=float(np.sqrt(np.mean(e**2))), max=float(np.abs(e).max()),
+                rows.append(dict(tau=tau, albedo=float(a), config=ms, polarization=pol, rms=float(np.sqrt(np.mean(e**2))), max=float(np.abs(e).max()),
                                  ss_rms=float(np.sqrt(np.mean(es**2))), ss_max=float(np.abs(es).max())))
     return rows
 
 
-def aj_homog(tau, mu0, mu, phi, a, cfg):
+def aj_homog(tau, mu0, mu, phi, a, cfg, polarization="rayleigh"):
     from atmos_jax import diffuse_radiance_homogeneous
 
-    return diffuse_radiance_homogeneous(tau, mu0, mu, phi, a, config=cfg)
+    return diffuse_radiance_homogeneous(tau, mu0, mu, phi, a, config=cfg, polarization=polarization)
 
 
 def timings():
@@ -262,10 +264,13 @@ def write_markdown(res, path):
             a, b, c = r[f"{ph}/none"], r[f"{ph}/sos-fast"], r[f"{ph}/sos"]
             L.append(f"| {r['case']} | {ph} | {_fmt(a['rms'])} | {_fmt(a['max'])} | {_fmt(b['rms'])} | {_fmt(b['max'])} | {_fmt(c['rms'])} | {_fmt(c['max'])} | {_fmt(c['rms_no_aureole'])} | {_fmt(c['max_no_aureole'])} |")
     L += ["", "## Coulson/Natraj Rayleigh tables (homogeneous layer, rho = 0; relative error % of SS+MS and SS only)", "",
-          "Scalar model vs the polarized exact solution: the residual is mostly polarization.", "",
-          "| tau | albedo | config | SS+MS rms | SS+MS max | SS rms | SS max |", "|---|---|---|---|---|---|---|"]
+          "The exact vector solution against the scalar kernel (`none`) and the polarized Rayleigh term (`rayleigh`,",
+          "`Model(polarization=...)`; only I is compared). Single scattering is exact in both."
+          + (f" (This section regenerated on {res['coulson_date']} with `--only coulson`; the others are from the date above.)"
+             if res.get("coulson_date") else ""), "",
+          "| tau | albedo | config | polarization | SS+MS rms | SS+MS max | SS rms | SS max |", "|---|---|---|---|---|---|---|---|"]
     for r in res["coulson"]:
-        L.append(f"| {r['tau']} | {r['albedo']} | {r['config']} | {_fmt(r['rms'])} | {_fmt(r['max'])} | {_fmt(r['ss_rms'])} | {_fmt(r['ss_max'])} |")
+        L.append(f"| {r['tau']} | {r['albedo']} | {r['config']} | {r.get('polarization', 'none')} | {_fmt(r['rms'])} | {_fmt(r['max'])} | {_fmt(r['ss_rms'])} | {_fmt(r['ss_max'])} |")
     L += ["", "## Retrievals (LM on log radiance, c, v, g free; K, p_n fixed; truth SSA and albedo)", "",
           "| case | MS | alpha | alpha err | AOD550 | AOD550 err % | g | steps | log-rms | seconds |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["retrievals"]:
@@ -288,9 +293,18 @@ def main(argv=None):
     ap.add_argument("--shared", default=str(ROOT.parent / "shared"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     ap.add_argument("--no-timings", action="store_true")
+    ap.add_argument("--only", choices=("coulson",), help="recompute one section into the existing results (the rest is kept)")
     a = ap.parse_args(argv)
     shared, out = pathlib.Path(a.shared), pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.only == "coulson":
+        suffix = "_quick" if a.quick else ""
+        res = json.loads((out / f"validation{suffix}.json").read_text())
+        res["coulson"] = coulson(shared, (0.1, 0.25) if a.quick else (0.02, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0))
+        res["coulson_date"] = time.strftime("%Y-%m-%d %H:%M")
+        (out / f"validation{suffix}.json").write_text(json.dumps(res, indent=1))
+        write_markdown(res, out / f"validation{suffix}.md")
+        return
     cases = ("v3.5_aod0.15_sza50", "v3.5_aod0.4_sza75", "v3.5_aod0.15_sza85", "rayleigh_sza50") if a.quick else DISORT_CASES
     fit_cases = ("v3.5_aod0.15_sza50", "v3.5_aod0.4_sza20", "v3.5_aod0.05_sza75") if a.quick else [c for c in DISORT_CASES if c != "rayleigh_sza50"]
     res = dict(quick=a.quick, date=time.strftime("%Y-%m-%d %H:%M"))

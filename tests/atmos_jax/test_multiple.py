@@ -1,9 +1,10 @@
 """Multiple scattering (``atmos_jax._multiple``): Coulson tables, energy limits, finite gradients.
 
 Tolerances are measured values plus a small margin (see ``benchmarks/results/validation.md``):
-the scalar SOS model meets the (polarized, exact) Coulson/Natraj tables to 2.8 % RMS at tau 0.1
-and 4.9 % at tau 0.25 (the residual is the azimuth pattern of polarization, which a scalar model cannot carry;
-the solver itself is converged: 16 streams / 32 layers change it by < 0.05 %); single scattering alone misses by 16 % and 31 %.
+the scalar SOS kernel (``polarization="none"``) meets the (polarized, exact) Coulson/Natraj tables to
+2.76 % RMS at tau 0.1 and 4.85 % at tau 0.25, 2.85 % at tau 0.25 with ground albedo 0.8 (the residual is
+the polarization a scalar model cannot carry: with ``polarization="rayleigh"`` the same solve gives 0.18 %,
+0.19 % and 0.08 %, ``tests/atmos_jax/test_polarization.py``); single scattering alone misses by 16 % and 31 %.
 """
 
 import sys
@@ -25,25 +26,26 @@ def _coulson_errors(shared, tau, albedo_index=0, config="sos"):
     t = load_coulson(shared, tau)
     MU, PHI = np.meshgrid(t["mu"], np.deg2rad(t["phi_deg"]), indexing="ij")
     cfg = sos_config(config)
-    f = jax.jit(jax.vmap(lambda m0: diffuse_radiance_homogeneous(tau, m0, MU.ravel(), PHI.ravel(), t["albedo"][albedo_index], config=cfg)))
+    f = jax.jit(jax.vmap(lambda m0: diffuse_radiance_homogeneous(tau, m0, MU.ravel(), PHI.ravel(), t["albedo"][albedo_index],
+                                                                 config=cfg, polarization="none")))
     ss, ms = f(jnp.asarray(t["mu0"]))
     ref = t["I"][albedo_index].reshape(7, -1) / np.pi
     return (np.asarray(ss + ms) - ref) / ref, (np.asarray(ss) - ref) / ref, MU.ravel()
 
 
-@pytest.mark.parametrize("tau, tol_rms, tol_max", [(0.1, 0.030, 0.055), (0.25, 0.052, 0.11)])
+@pytest.mark.parametrize("tau, tol_rms, tol_max", [(0.1, 0.0285, 0.053), (0.25, 0.050, 0.109)])
 def test_coulson_rayleigh_with_multiple_scattering(shared_dir, tau, tol_rms, tol_max):
     err, err_ss, _ = _coulson_errors(shared_dir, tau)
     rms = np.sqrt(np.mean(err**2))
     assert rms < tol_rms
-    assert np.abs(err).max() < tol_max  # measured 5.1 % and 10.7 % (polarization, low sun)
+    assert np.abs(err).max() < tol_max  # measured 5.12 % and 10.63 % (polarization, low sun)
     # the test can fail: single scattering alone is far outside the tolerance
     assert np.sqrt(np.mean(err_ss**2)) > 3 * tol_rms
 
 
 def test_coulson_with_ground_albedo(shared_dir):
     err, err_ss, _ = _coulson_errors(shared_dir, 0.25, albedo_index=2)
-    assert np.sqrt(np.mean(err**2)) < 0.031  # measured 2.85 %
+    assert np.sqrt(np.mean(err**2)) < 0.0295  # measured 2.85 %
     assert np.sqrt(np.mean(err_ss**2)) > 0.5
 
 
