@@ -158,9 +158,13 @@ def aeronet_batch(work: pathlib.Path, outdir: pathlib.Path, workers: int) -> int
     import pandas as pd
 
     work.mkdir(parents=True, exist_ok=True)
-    rows = ["id,kind,data,scene,sequences"]
+    # every Haifa direct-sun file (the April days lie in phase_functions/, not beside their .alm), as
+    # benchmarks.real_data gives them
+    direct = ";".join(str(p) for p in sorted(AERONET_DIR.glob("*/*.lev15"))
+                      + sorted((AERONET_DIR.parent / "phase_functions").glob("*.lev15")))
+    rows = ["id,kind,data,scene,sequences,direct"]
     for f in AERONET_FILES:
-        rows.append(f"haifa-{f[:7]},aeronet,{AERONET_DIR / f},,inversion")
+        rows.append(f"haifa-{f[:7]},aeronet,{AERONET_DIR / f},,inversion,{direct}")
     manifest = work / "aeronet.csv"
     manifest.write_text("\n".join(rows) + "\n")
     out = work / "batch-aeronet"

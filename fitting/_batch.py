@@ -159,7 +159,8 @@ def input_key(item: ManifestItem, opts: dict) -> str:
     """The resume key of one item: sha256 over its data, scene and mask files, every file the scene names,
     its kind and time and the effective fit options (hex)."""
     h = hashlib.sha256()
-    for path in (item.data, item.scene, opts.get("mask"), *files_named_in_scene(item.scene)):
+    direct = [] if str(opts.get("direct", "auto")).lower() in ("auto", "none") else str(opts["direct"]).split(";")
+    for path in (item.data, item.scene, opts.get("mask"), *files_named_in_scene(item.scene), *direct):
         h.update(file_sha256(path).encode() if path is not None and pathlib.Path(path).is_file() else b"-")
     h.update(json.dumps({"kind": item.kind, "time": item.time, "options": opts}, sort_keys=True, default=str).encode())
     return h.hexdigest()

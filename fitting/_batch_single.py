@@ -23,6 +23,9 @@ def fit_kwargs(opts: dict) -> dict:
           if k in opts}
     if "sun_cone" in opts:
         kw["sun_cone_deg"] = opts["sun_cone"]
+    if "direct" in opts:  # AERONET: auto (files beside the sky file), none, or the files given
+        word = str(opts["direct"])
+        kw["direct"] = {"auto": "auto", "none": None}.get(word.lower(), word.split(";") if ";" in word else word)
     if "rel_noise" in opts or "noise" in opts:
         kw["noise"] = NoiseModel(kind=opts.get("noise", "relative"), rel=float(opts.get("rel_noise", 0.05)),
                                  floor_fraction=0.001)

@@ -89,11 +89,19 @@ def _sequences(text: str) -> str:
     return word
 
 
+def _direct(text: str) -> str:
+    """``auto``, ``none`` or direct-sun files separated by ``;`` (kept as text; paths resolved by the reader)."""
+    words = [w.strip() for w in text.split(";") if w.strip()]
+    if not words:
+        raise ValueError("empty: give auto, none or direct-sun files separated by ;")
+    return ";".join(words)
+
+
 #: fit options a manifest column (or a batch default) may set, with their parsers
 OPTION_COLUMNS = {
     "free": str, "ssa": _ssa, "model": str, "multiple_scattering": str, "solver": str, "robust": str,
     "max_pixels": _positive_int, "max_steps": _positive_int, "gains": _bool, "noise": str, "rel_noise": _positive,
-    "sun_cone": _non_negative, "mask": str, "sequences": _sequences,
+    "sun_cone": _non_negative, "mask": str, "sequences": _sequences, "direct": _direct,
 }
 
 
@@ -209,6 +217,8 @@ def _item(cells: dict, lineno: int, base: pathlib.Path, seen: set) -> ManifestIt
                         "see docs/scene-format.md, batch manifests")
     if "mask" in options:
         options["mask"] = str(base / options["mask"])
+    if options.get("direct", "auto").lower() not in ("auto", "none"):
+        options["direct"] = ";".join(str(base / f) for f in options["direct"].split(";"))
     return ManifestItem(id=item_id, kind=kind, data=data, scene=scene, time=cells.get("time") or None,
                         options=options, line=lineno)
 

@@ -112,3 +112,16 @@ def test_case_folders_ignore_the_files_their_scene_names_and_take_a_brackets_fir
     items = {it.id: it for it in manifest_items(tmp_path / "cam")}
     assert items["a"].error is None and items["a"].kind == "image" and items["a"].data.name == "sky.dng"
     assert items["b"].error is None and items["b"].data.name == "f2.npy"
+
+
+def test_direct_sun_column(folder):
+    from fitting._batch_single import fit_kwargs
+
+    items = read_manifest(_manifest(folder, "id,kind,data,scene,direct\n"
+                                            "s1,aeronet,x.alm,,d1.lev15;sub/d2.lev15\n"
+                                            "s2,aeronet,x.alm,,none\n"
+                                            "s3,aeronet,x.alm,,\n"))
+    s1, s2, s3 = items
+    assert s1.options["direct"] == f"{folder / 'd1.lev15'};{folder / 'sub' / 'd2.lev15'}"
+    assert fit_kwargs(s1.options)["direct"] == [str(folder / "d1.lev15"), str(folder / "sub" / "d2.lev15")]
+    assert fit_kwargs(s2.options)["direct"] is None and "direct" not in fit_kwargs(s3.options)
