@@ -4,11 +4,13 @@ The batch is a stack of :class:`~fitting._least_squares.FitArgs` (every array le
 a leading axis of length B; the static ``Model``, free set and observation settings are
 identical within a batch) and a (B, n) stack of starts. :func:`solve_batch` runs
 ``optimistix.least_squares`` on the module-level ``fitting._least_squares.residuals``
-under ``jax.vmap``: optimistix's solve is a ``while_loop`` whose carry holds each item's
-own damping and step state, and a vmapped ``while_loop`` freezes an item's state once
-its own termination test is true, so every item takes exactly the steps of its own
-single fit (the loop runs until the slowest item is done; finished items are computed
-but not updated).
+over the batch axis in one compiled program, :func:`items_per_step` items at a time
+(``jax.lax.map`` with ``batch_size``): on accelerators the whole batch in one ``jax.vmap``
+(optimistix's solve is a ``while_loop`` whose carry holds each item's own damping and step
+state; a vmapped ``while_loop`` freezes an item's state once its own termination test is
+true, so every item takes exactly the steps of its own single fit, the loop running until
+the slowest item is done); on CPU one item at a time inside the program (faster there: see
+:func:`items_per_step`). Either way each item's arithmetic is that of its single fit.
 
 Rows are padded to a few fixed counts (:func:`padded_rows`: 256 x 2^k) with weight 0,
 which change neither the residuals nor the Jacobian's normal equations, so frames of
@@ -39,7 +41,7 @@ from ._observation import Observation
 from ._solve import MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, LSQSolution, make_solver, ms_update_arrays
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
-           "batch_solve_function", "n_batch_devices"]
+           "batch_solve_function", "n_batch_devices", "items_per_step"]
 
 BATCH_SOLVERS = ("lm", "dogleg", "gauss-newton")
 #: the smallest padded row count; larger ones double (256, 512, 1024, ...)
@@ -110,8 +112,27 @@ def _solve_one(theta0, args, solver, max_steps):
     return sol.value, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
 
 
-def _solve_many(theta0, args, solver, max_steps):
-    return jax.vmap(lambda t, a: _solve_one(t, a, solver, max_steps))(theta0, args)
+def _solve_many(theta0, args, solver, max_steps, width):
+    """The batch's solves, ``width`` items at a time: ``lax.map(..., batch_size=width)`` (one program;
+    items in a group share the loop, groups run one after the other); ``width >= B``: one vmap."""
+    one = lambda ta: _solve_one(ta[0], ta[1], solver, max_steps)  # noqa: E731
+    if width >= theta0.shape[0]:
+        return jax.vmap(one)((theta0, args))
+    return jax.lax.map(one, (theta0, args), batch_size=width)
+
+
+def items_per_step(n_items: int, sharded: bool = False) -> int:
+    """How many items of a batch share one vectorized solver loop (the ``width`` of the batch program).
+
+    On CPU 1: the items' solves run one after the other inside the one compiled program. Measured on the
+    2-core VM (16 128x128 photos, 4096 pixels, ``fast`` model): a vmap of all items cost 2.6 s per item
+    and solve against 1.9 s per whole single fit, because the vmapped row chunks of every item no longer
+    fit the cache (the single fit's reason to chunk rows) and every item runs until the slowest is done.
+    On accelerators, and when the batch axis is sharded over devices, the whole batch (one vmap).
+    """
+    if sharded or jax.default_backend() != "cpu":
+        return max(1, int(n_items))
+    return 1
 
 
 #: the jitted, vmapped solve (module level: one trace and compile per batch structure; the trace count
@@ -121,7 +142,7 @@ batch_solve_function = eqx.filter_jit(eqx.debug.assert_max_traces(_solve_many, m
 _batch_ms_update = eqx.filter_jit(jax.vmap(ms_update_arrays))
 
 
-def _solve_expanded(theta0, args, opt, max_steps):
+def _solve_expanded(theta0, args, opt, max_steps, width):
     """The batch with multiple scattering: the single fit's outer iterations (``fitting._solve``,
     ``_solve_from``), vmapped. Every item is re-expanded at its own solution until its expansion no longer
     moves its residuals; items done early are solved again from their own solution (an LM that stops at
@@ -132,7 +153,7 @@ def _solve_expanded(theta0, args, opt, max_steps):
     lin, theta, total = MSLinearization(theta0, value_ms, jac), theta0, 0
     for _ in range(MS_MAX_ITERATIONS):
         solved = args.with_ms_linear(lin)
-        value, result, steps, _ = batch_solve_function(theta, solved, opt, max_steps)
+        value, result, steps, _ = batch_solve_function(theta, solved, opt, max_steps, width)
         total = total + steps
         value_ms, jac, cost, gap = _batch_ms_update(value, solved)
         lin, theta = MSLinearization(value, value_ms, jac), value
@@ -187,11 +208,12 @@ def solve_batch(args: FitArgs, theta0, solver: str = "lm", *, max_steps: int = 1
             theta0, args = jax.tree_util.tree_map(
                 lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], extra, axis=0)]), (theta0, args))
         theta0, args = _shard((theta0, args), n_dev)
+    width = items_per_step(theta0.shape[0], sharded=shard and n_dev > 1)
     if args.model.multiple_scattering == "none":
-        value, result, steps, cost = batch_solve_function(theta0, args, opt, int(max_steps))
+        value, result, steps, cost = batch_solve_function(theta0, args, opt, int(max_steps), width)
         solved = args
     else:
-        value, result, steps, cost, solved = _solve_expanded(theta0, args, opt, int(max_steps))
+        value, result, steps, cost, solved = _solve_expanded(theta0, args, opt, int(max_steps), width)
     value, steps, cost = np.asarray(value), np.asarray(steps), np.asarray(cost)
     out = []
     for i in range(n_items):
