@@ -28,7 +28,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                    "DEFAULT_TABLE_WAVELENGTHS_NM", "DEFAULT_THETA_DEG", "DEFAULT_V_RANGE", "junge_mie_optics",),
     "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
     "_sos_tables": ("atmosphere_layers", "layer_altitudes", "MS_CONFIGS", "SOSConfig", "sos_config",),
-    "_skyview": ("build_skyview", "render_skyview", "skyview_radiance", "SkyViewTable",),
+    "_skyview": ("build_skyview", "render_rows", "render_skyview", "skyview_radiance", "SkyViewTable",),
     "_camera": ("camera_from_dict", "CAMERA_FIELDS", "CAMERA_MODELS", "fisheye_defaults",),
     "_camera_frame": ("rotation_from_yaw_pitch_roll",),
     "_camera_response": ("CameraResponse",),
@@ -36,7 +36,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_coefficients": ("air_refractive_index_minus_one", "angular_scattering_coefficient", "bodhaine_rayleigh_optical_depth", "concentration_from_turbidity", "k_curve", "king_factor", "mie_coefficient", "mie_unit_factor", "rayleigh_angular_coefficient", "rayleigh_coefficient", "rayleigh_sea_level_coefficient", "turbidity_from_concentration",),
     "_constants": ("AEROSOL_SCALE_HEIGHT_M", "ATMOSPHERE_HEIGHT_M", "DOBSON_UNIT", "EARTH_RADIUS_M", "K_TABLE_V4", "PHYSICAL", "RAYLEIGH_SCALE_HEIGHT_M", "RayleighConstants", "rgb_wavelengths", "SEED", "wavelength_blue", "wavelength_green", "wavelength_red",),
     "_geometry": ("angles_from_direction", "direction_from_angles", "scattering_cosine", "sun_direction",),
-    "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "radiance_along_ray", "sky_radiance_from_inscattering",),
+    "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "inscattering_spherical", "radiance_along_ray", "sky_radiance_from_inscattering",),
     "_view_nodes": ("view_nodes", "ViewNodes",),
     "_model": ("Model",),
     "_sky": ("multiple_scattering_scans", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
@@ -79,7 +79,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
                              DEFAULT_V_RANGE, junge_mie_optics)
     from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401
     from ._sos_tables import atmosphere_layers, layer_altitudes, MS_CONFIGS, SOSConfig, sos_config  # noqa: F401
-    from ._skyview import build_skyview, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401
+    from ._skyview import build_skyview, render_rows, render_skyview, skyview_radiance, SkyViewTable  # noqa: F401
     from ._camera import camera_from_dict, CAMERA_FIELDS, CAMERA_MODELS, fisheye_defaults  # noqa: F401
     from ._camera_frame import rotation_from_yaw_pitch_roll  # noqa: F401
     from ._camera_response import CameraResponse  # noqa: F401
@@ -87,7 +87,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._coefficients import air_refractive_index_minus_one, angular_scattering_coefficient, bodhaine_rayleigh_optical_depth, concentration_from_turbidity, k_curve, king_factor, mie_coefficient, mie_unit_factor, rayleigh_angular_coefficient, rayleigh_coefficient, rayleigh_sea_level_coefficient, turbidity_from_concentration  # noqa: F401
     from ._constants import AEROSOL_SCALE_HEIGHT_M, ATMOSPHERE_HEIGHT_M, DOBSON_UNIT, EARTH_RADIUS_M, K_TABLE_V4, PHYSICAL, RAYLEIGH_SCALE_HEIGHT_M, RayleighConstants, rgb_wavelengths, SEED, wavelength_blue, wavelength_green, wavelength_red  # noqa: F401
     from ._geometry import angles_from_direction, direction_from_angles, scattering_cosine, sun_direction  # noqa: F401
-    from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, radiance_along_ray, sky_radiance_from_inscattering  # noqa: F401
+    from ._integrate import inscattering_constant_density, inscattering_plane_parallel_layers, inscattering_quadrature, inscattering_spherical, radiance_along_ray, sky_radiance_from_inscattering  # noqa: F401
     from ._view_nodes import view_nodes, ViewNodes  # noqa: F401
     from ._model import Model  # noqa: F401
     from ._sky import multiple_scattering_scans, sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401

@@ -15,9 +15,17 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._constants import HORIZON_TOLERANCE, PLANE_PARALLEL_MU_MIN
+from ._constants import EARTH_RADIUS_M, HORIZON_TOLERANCE, PLANE_PARALLEL_MU_MIN
 from ._numerics import one_minus_exp_over_x, sum_leading
-from ._view_nodes import path_lengths, view_nodes, view_nodes_node_major
+from ._view_nodes import (
+    FIT_MU_MIN,
+    fitted_sun_lengths,
+    path_lengths,
+    sun_lengths_spherical,
+    top_lengths_up,
+    view_nodes,
+    view_nodes_node_major,
+)
 
 __all__ = [
     "radiance_along_ray",
@@ -25,6 +33,8 @@ __all__ = [
     "inscattering_constant_density",
     "inscattering_plane_parallel_layers",
     "inscattering_quadrature",
+    "inscattering_spherical",
+    "TILE_PIXELS",
     "HORIZON_TOLERANCE",
 ]
 
@@ -181,4 +191,106 @@ def inscattering_quadrature(
     sum_m = sum_leading(wm[:, None, :] * trans)
     phase_m = phase_m.T if phase_m.ndim == 2 else phase_m  # (P, B) per band -> (B, P)
     out = (sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m).T
+    return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
+
+
+#: Pixels per ``lax.map`` tile of :func:`inscattering_spherical` (the tile's per-node arrays stay in cache).
+TILE_PIXELS = 4096
+
+
+def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
+                    n_nodes):
+    """:func:`inscattering_spherical` on one tile: (B, P) radiance, channel-major."""
+    dtype = mu_view.dtype
+    R = EARTH_RADIUS_M
+    h_c, k_r, k_m, h_m = placement
+    nodes = view_nodes_node_major(mu_view, cos_theta, mu_sun, h_c, n_nodes, True, k_r, k_m, h_m)
+    rho_r = jnp.exp(nodes.h * (-1.0 / H_r))
+    rho_m = jnp.exp(nodes.h * (-1.0 / H_m))
+    # view columns from the observer to each node: Chapman to the top from both ends (as inscattering_quadrature;
+    # the Gauss-Legendre integration matrix of the nodes' own densities is cheaper but, measured against the
+    # converged reference, less accurate for the steep aerosol profile: 6 nodes 0.58 -> 3.1 %, turbidity 6)
+    mu_up = jnp.maximum(mu_view, 0.0)[None, :]
+    one = jnp.ones_like(mu_up)
+    top0_r, top0_m = top_lengths_up(jnp.full_like(mu_up, R), mu_up, one, one, H_r, H_m)
+    tops_r, tops_m = top_lengths_up(R + nodes.h, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
+    view_r = jnp.maximum(top0_r - tops_r, 0.0)
+    view_m = jnp.maximum(top0_m - tops_m, 0.0)
+    geometry = jax.lax.stop_gradient(nodes.mu_sun)
+    mu_lo, mu_hi = jnp.min(geometry), jnp.max(geometry)
+
+    def fitted(ops):
+        h, m, rho_r, rho_m = ops
+        lo = jnp.maximum(mu_lo, FIT_MU_MIN)
+        hi = jnp.maximum(mu_hi, lo + 1e-3)
+        return fitted_sun_lengths(h, 1.0 / jnp.maximum(m, lo), rho_r, rho_m, H_r, H_m, lo, hi)
+
+    def exact(ops):
+        h, m, rho_r, rho_m = ops
+        return sun_lengths_spherical(R + h, m, rho_r, rho_m, H_r, H_m, nodes.sun_up)
+
+    sun_r, sun_m = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, exact, (nodes.h, nodes.mu_sun, rho_r, rho_m))
+    # the channel-independent per-node quantities, materialised once (XLA would recompute them per channel)
+    wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
+                                                         view_m + sun_m))
+    tau = ext_r[None, :, None] * tau_r[:, None, :] + ext_m[None, :, None] * tau_m[:, None, :]  # (n, B, P)
+    trans = jnp.exp(-jnp.minimum(tau, 80.0))
+    sum_r = sum_leading(wr[:, None, :] * trans)  # (B, P)
+    sum_m = sum_leading(wm[:, None, :] * trans)
+    return sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m
+
+
+def inscattering_spherical(
+    mu_view: Float[Array, " P"],
+    cos_theta: Float[Array, " P"],
+    mu_sun: Float[ArrayLike, ""],
+    phase_r: Float[Array, " P"],
+    phase_m: Float[Array, "P ..."],
+    sca_r: Float[Array, " B"],
+    sca_m: Float[Array, " B"],
+    ext_r: Float[Array, " B"],
+    ext_m: Float[Array, " B"],
+    height_r: Float[ArrayLike, ""],
+    height_m: Float[ArrayLike, ""],
+    *,
+    n_nodes: int,
+    differentiate_nodes: bool = True,
+    tile_pixels: int = TILE_PIXELS,
+) -> Float[Array, "P B"]:
+    """Spherical single in-scattering with the Chapman sun path (eqs. 13-14, exponential density), 1/sr: fast.
+
+    The default model's kernel: the physics, arguments and view nodes of :func:`inscattering_quadrature`
+    (spherical, ``sun_path="chapman"``, one sun ``mu_sun``; the same values to the sun-path fit's
+    1e-5), computed with
+
+    * the sun-path columns from a 2 x 3 Chebyshev fit of the Chapman function over the local sun
+      zenith cosines the tile's nodes cover (``fitted_sun_lengths``; the exact Chapman form where the
+      sun is lower than ``FIT_MU_MIN`` somewhere on a tile's rays);
+    * the channel-independent node quantities materialised once (``jax.lax.optimization_barrier``),
+      then every band in one pass of ``exp`` over (nodes, bands, pixels);
+    * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
+
+    Directions below the horizon (``mu_view < 0``) return 0.
+    """
+    dtype = mu_view.dtype
+    n = mu_view.shape[0]
+    phase_m = phase_m.T if phase_m.ndim == 2 else phase_m[None, :]  # (B or 1, P)
+    placement = (height_r, jnp.min(ext_r), jnp.min(ext_m), height_m)
+    if not differentiate_nodes:
+        placement = jax.lax.stop_gradient(placement)
+    consts = (jnp.asarray(mu_sun, dtype), sca_r, sca_m, ext_r, ext_m, height_r, height_m, placement, n_nodes)
+    per_pixel = (mu_view, cos_theta, phase_r, phase_m)
+    if n <= 2 * tile_pixels:
+        out = _spherical_tile(*per_pixel, *consts)
+    else:
+        n_tiles = -(-n // tile_pixels)
+        pad = n_tiles * tile_pixels - n
+
+        def tiles(x):  # (..., P) -> (n_tiles, ..., tile), padding with the last pixel
+            x = jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1) if pad else x
+            return jnp.moveaxis(x.reshape(x.shape[:-1] + (n_tiles, tile_pixels)), -2, 0)
+
+        out = jax.lax.map(lambda a: _spherical_tile(*a, *consts), tuple(tiles(x) for x in per_pixel))
+        out = jnp.moveaxis(out, 0, -2).reshape(out.shape[1], n_tiles * tile_pixels)[:, :n]
+    out = out.T.astype(dtype)
     return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)

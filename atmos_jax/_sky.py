@@ -15,7 +15,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, HORIZON_TOLERANCE
-from ._integrate import inscattering_plane_parallel_layers, inscattering_quadrature
+from ._integrate import inscattering_plane_parallel_layers, inscattering_quadrature, inscattering_spherical
 from ._model import Model
 from ._multiple import multiple_scattering_radiance
 from ._numerics import float_array
@@ -73,6 +73,22 @@ def sky_spectral_radiance(
             params.aerosol_scale_height,
         )
         out = jnp.where((mu_v >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
+    elif model.geometry == "spherical" and model.sun_path == "chapman" and not per_row:  # the default: fast kernel
+        out = inscattering_spherical(
+            mu_v,
+            cos_t,
+            mu_sun,
+            pr,
+            pm,
+            sca_r,
+            sca_m,
+            ext_r,
+            ext_m,
+            params.rayleigh_scale_height,
+            params.aerosol_scale_height,
+            n_nodes=model.nodes,
+            differentiate_nodes=model.differentiate_nodes,
+        )
     else:
         out = inscattering_quadrature(
             mu_v,

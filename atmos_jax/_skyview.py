@@ -32,14 +32,15 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
-from ._numerics import float_array, sum_leading
+from ._numerics import float_array, safe_sqrt, sum_leading
 from ._view_nodes import path_lengths, view_nodes_node_major
 
-__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview"]
+__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
 
 
 class SkyViewTable(eqx.Module):
@@ -174,3 +175,66 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azi
     table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
     return skyview_radiance(table, view_dirs)
 
+
+
+#: Chebyshev points in ``q = view . sun`` per row of :func:`render_rows`.
+ROW_POINTS = 3
+
+
+@eqx.filter_jit
+def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
+                n_points: int = ROW_POINTS, row_nodes: int | None = 16) -> Float[Array, "Z A C"]:
+    """Sky radiance on a grid whose rows share a view zenith (equirectangular panoramas, sky-view grids).
+
+    Along a row of view zenith cosine ``mu_v`` the direction enters the single-scattering integrals
+    only through ``q = view . sun = mu_v mu_s + sin_v sin_s cos(phi)`` (``phi`` the azimuth from the
+    sun's): with the phase functions factored out (``L_c = P_R(q) A_R,c + P_M(q) A_M,c``, as in
+    :func:`build_skyview`) the ``A`` are smooth in ``cos(phi)``, so each row evaluates them at
+    ``n_points`` Chebyshev points of ``q`` over the row's range (``row_nodes`` view nodes; ``None``:
+    ``model.nodes``) and every pixel needs a polynomial in ``q`` and the two exact phase functions.
+    ``view_dirs[i, j]`` are unit vectors (x east, y north, z up); row ``i``'s zenith is read from
+    ``view_dirs[i, 0, 2]`` (every pixel of a row must share it). Single scattering only (as the
+    sky-view table); units of :func:`sky_radiance`; below the horizon 0. Differentiable in ``params``.
+
+    Example:
+        >>> from atmos_jax import Model, Params, sun_direction, direction_from_angles
+        >>> z, a = jnp.meshgrid(jnp.linspace(0.1, 1.5, 4), jnp.linspace(0.0, 6.0, 8), indexing="ij")
+        >>> render_rows(direction_from_angles(z, a), sun_direction(50.0, 120.0), Params(), Model()).shape
+        (4, 8, 3)
+    """
+    if model.multiple_scattering != "none":
+        raise NotImplementedError("render_rows holds single scattering only (as the sky-view table)")
+    if model.integration != "quadrature":
+        raise NotImplementedError("render_rows needs integration='quadrature'")
+    if row_nodes is not None:
+        model = model.replace(nodes=int(row_nodes))
+    view_dirs = float_array(view_dirs)
+    dtype = view_dirs.dtype
+    sun_dir = jnp.asarray(sun_dir, dtype)
+    params = params.astype(dtype)
+    n_rows = view_dirs.shape[0]
+    mu_v = jnp.clip(view_dirs[:, 0, 2], -1.0, 1.0)  # (Z,)
+    sin_v = safe_sqrt(1.0 - mu_v * mu_v)
+    mu_s = jnp.clip(sun_dir[2], -1.0, 1.0)
+    sin_s = safe_sqrt(1.0 - mu_s * mu_s)
+    y = np.cos(np.pi * (np.arange(n_points) + 0.5) / n_points)  # Chebyshev points = cos(phi) of the samples
+    e, f = _sun_frame(sun_dir)
+    c = jnp.asarray(y, dtype)
+    horiz = c[:, None] * e + jnp.asarray(np.sqrt(1.0 - y * y), dtype)[:, None] * f  # (n, 2)
+    samples = jnp.concatenate([sin_v[:, None, None] * horiz[None], jnp.broadcast_to(mu_v[:, None, None],
+                                                                                    (n_rows, n_points, 1))], -1)
+    a_r, a_m = _phase_free(samples.reshape(-1, 3), sun_dir, params, model)  # (Z n, C)
+    both = jnp.concatenate([a_r, a_m], -1).reshape(n_rows, n_points, -1)
+    coef = jnp.einsum("kl,zlc->zkc", jnp.asarray(np.linalg.inv(np.vander(y, n_points, increasing=True)), dtype),
+                      both)  # (Z, k, 2C): A = sum_k coef_k cos(phi)^k
+    mid = mu_v * mu_s  # q = mid + half cos(phi)
+    half = jnp.maximum(sin_v * sin_s, 1e-6)
+    q = jnp.clip(view_dirs @ sun_dir, -1.0, 1.0)  # (Z, A)
+    cphi = jnp.clip((q - mid[:, None]) / half[:, None], -1.0, 1.0)[..., None]
+    acc = coef[:, None, n_points - 1]
+    for k in range(n_points - 2, -1, -1):  # Horner in cos(phi)
+        acc = acc * cphi + coef[:, None, k]
+    pr, pm = phase_values(q.reshape(-1), params, model)
+    C = a_r.shape[-1]
+    out = pr.reshape(q.shape)[..., None] * acc[..., :C] + pm.reshape(q.shape)[..., None] * acc[..., C:]
+    return jnp.where((view_dirs[..., 2] >= -HORIZON_TOLERANCE)[..., None], out, 0.0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, PLANE_PARALLEL_MU_MIN
@@ -19,7 +20,9 @@ from ._geometry import altitude_from_radius, ray_length_to_top
 from ._numerics import safe_sqrt
 from ._optical import chapman_from_p, chapman_function, gauss_legendre_unit, optical_length_to_top_quadrature
 
-__all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "path_lengths"]
+__all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "path_lengths", "sun_lengths_spherical",
+           "top_lengths_up", "fitted_sun_lengths",
+           "FIT_MU_MIN"]
 
 
 class ViewNodes:
@@ -163,7 +166,7 @@ def _reference_optical_length(nodes: ViewNodes, mu_view, H, n_sun: int):
     return view + sun
 
 
-def _top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
+def top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
     """Chapman optical lengths to space for ``mu >= 0`` and two scale heights sharing work (m).
 
     ``l_i = H_i rho_i Ch(r / H_i, mu)`` with ``p_i = sqrt(2 (1 - mu^2) H_i / r)``:
@@ -176,7 +179,7 @@ def _top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
     return l_r, l_m
 
 
-def _sun_lengths_spherical(r, mu_sun, rho_r, rho_m, H_r, H_m, sun_up):
+def sun_lengths_spherical(r, mu_sun, rho_r, rho_m, H_r, H_m, sun_up):
     """Optical lengths from radius ``r`` toward the sun (local cosine ``mu_sun``, any sign), two species.
 
     Same values as :func:`optical_length_to_top_spherical` (Chapman, the
@@ -190,7 +193,7 @@ def _sun_lengths_spherical(r, mu_sun, rho_r, rho_m, H_r, H_m, sun_up):
 
     def upward(operands):
         r, mu_sun, rho_r, rho_m = operands
-        return _top_lengths_up(r, jnp.abs(mu_sun), rho_r, rho_m, H_r, H_m)
+        return top_lengths_up(r, jnp.abs(mu_sun), rho_r, rho_m, H_r, H_m)
 
     def any_sign(operands):
         r, mu_sun, rho_r, rho_m = operands
@@ -242,9 +245,48 @@ def path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path:
     r = R + nodes.h
     mu_up = jnp.maximum(mu_view, 0.0)[None, :]
     one = jnp.ones_like(mu_up)
-    top0_r, top0_m = _top_lengths_up(jnp.full_like(mu_up, R), mu_up, one, one, H_r, H_m)
-    tops_r, tops_m = _top_lengths_up(r, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
-    sun_r, sun_m = _sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
+    top0_r, top0_m = top_lengths_up(jnp.full_like(mu_up, R), mu_up, one, one, H_r, H_m)
+    tops_r, tops_m = top_lengths_up(r, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
+    sun_r, sun_m = sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
     l_r = jnp.maximum(top0_r - tops_r, 0.0) + sun_r
     l_m = jnp.maximum(top0_m - tops_m, 0.0) + sun_m
     return rho_r, rho_m, l_r, l_m
+
+
+
+def fitted_sun_lengths(h, inv_mu_sun_node, rho_r, rho_m, H_r, H_m, mu_lo, mu_hi, n_mu: int = 3):
+    """Chapman sun-path optical lengths (m) from a Chebyshev fit in (altitude, 1 / local sun zenith cosine).
+
+    ``l_i = H_i rho_i F_i(h, u) u`` with ``u = 1 / mu`` and ``F_i = Ch((R + h) / H_i, mu) / u`` (near 1
+    and nearly a quadratic in ``u``, ``F ~ 1 - (u^2 - 1) / (2 x)``; eq. 6 with
+    :func:`atmos_jax.chapman_function`) interpolated at 2 x ``n_mu`` Chebyshev points of
+    ``h in [0, ATMOSPHERE_HEIGHT_M]`` and ``u in [1 / mu_hi, 1 / mu_lo]`` (the local sun zenith
+    cosines the nodes cover, ``mu_lo > 0``): 4 ``n_mu`` Chapman evaluations per call instead of two per
+    node. Relative error of the lengths below 1.5e-4 for ``mu_lo >= FIT_MU_MIN`` (1e-5 for a 0.3-wide range) below 20 km
+    (tests/atmos_jax/test_spherical_kernel.py). ``rho_i`` are the node densities ``exp(-h / H_i)``.
+    """
+    dtype = h.dtype
+    yh = np.cos(np.pi * (np.arange(2) + 0.5) / 2)  # Chebyshev points of [-1, 1]
+    ym = np.cos(np.pi * (np.arange(n_mu) + 0.5) / n_mu)
+    inv_h = np.linalg.inv(np.vander(yh, 2, increasing=True))
+    inv_m = np.linalg.inv(np.vander(ym, n_mu, increasing=True))
+    u_lo, u_hi = 1.0 / mu_hi, 1.0 / mu_lo
+    half_h = 0.5 * ATMOSPHERE_HEIGHT_M
+    mid_u, half_u = 0.5 * (u_hi + u_lo), 0.5 * (u_hi - u_lo)
+    h_pts = jnp.asarray(half_h * (1.0 + yh), dtype)[:, None]
+    u_pts = (mid_u + half_u * jnp.asarray(ym, dtype))[None, :]
+    yh_node = (h - half_h) * (1.0 / half_h)
+    ym_node = (inv_mu_sun_node - mid_u) / half_u
+    out = []
+    for H, rho in ((H_r, rho_r), (H_m, rho_m)):
+        samples = chapman_function((EARTH_RADIUS_M + h_pts) / H, 1.0 / u_pts) / u_pts  # (2, n_mu)
+        coef = jnp.asarray(inv_h, dtype) @ samples @ jnp.asarray(inv_m, dtype).T  # c[k, l] (yh^k ym^l)
+        f = coef[0, n_mu - 1] + coef[1, n_mu - 1] * yh_node
+        for j in range(n_mu - 2, -1, -1):  # Horner in ym
+            f = f * ym_node + (coef[0, j] + coef[1, j] * yh_node)
+        out.append(H * rho * f * inv_mu_sun_node)
+    return tuple(out)
+
+
+#: The lowest local sun zenith cosine :func:`fitted_sun_lengths` is used for (below it, the exact Chapman).
+FIT_MU_MIN = 0.2

@@ -132,5 +132,29 @@ def run(quick: bool = False) -> dict:
         rows.append(row)
         print(f"  forward {row['label']:22s}: {row['frame_ms']:8.1f} ms  max err {row['sz50_dome_max']:.2e} / "
               f"{row['sz85_dome_max']:.2e}", flush=True)
+    # rows sharing a view zenith (the frame is zenith x azimuth): 3 Chebyshev points in q per row
+    from .bench_floor import row_grid
+
+    v = jnp.asarray(frame.reshape(n_frame, n_frame, 3), jnp.float32)
+    s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), jnp.float32)
+    pp = p.astype(jnp.float32)
+    first, med, ts = timed(lambda: aj.render_rows(v, s, pp, aj.Model()), repeats=9)
+    row = dict(label="render_rows (3 points in q per row)", geometry="spherical", nodes=16, spectral="rgb",
+               n_bands=3, dtype="float32", density="exponential", frame_ms=med * 1e3, compile_s=first - med,
+               times_ms=[t * 1e3 for t in ts])
+    for sz in SUN_ZENITHS:
+        grid = row_grid(sz, n_grid)
+        sun = np.asarray(aj.sun_direction(sz, SUN_AZIMUTH))
+        with jax.enable_x64(True):
+            ref = np.asarray(render_directions(jnp.asarray(grid.reshape(-1, 3)), jnp.asarray(sun), p.astype(
+                jnp.float64), reference_model(aj.Model(), *ref_nodes), chunk_pixels=64))
+        val = np.asarray(aj.render_rows(jnp.asarray(grid, jnp.float32), jnp.asarray(sun, jnp.float32), pp,
+                                        aj.Model()), np.float64).reshape(-1, 3)
+        masks = dict(dome=np.ones(len(ref), bool))
+        for k, e in errors(val, ref, masks).items():
+            row[f"sz{int(sz)}_{k}"] = e
+    rows.append(row)
+    print(f"  forward {row['label']:22s}: {row['frame_ms']:8.1f} ms  max err {row['sz50_dome_max']:.2e} / "
+          f"{row['sz85_dome_max']:.2e}", flush=True)
     return dict(frame=f"{n_frame}x{n_frame}", reference=dict(nodes=ref_nodes[0], sun_nodes=ref_nodes[1],
                 sun_path="quadrature", dtype="float64", error_grid=n_grid), chunk_pixels=CHUNK, rows=rows)

@@ -35,21 +35,21 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
     if fw:
         rows = fw["rows"]
         ok = [r for r in rows if r["spectral"] == "rgb" and r["dtype"] == "float32" and "table" not in r["label"]
-              and max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
+              and "rows" not in r["label"] and max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
         best = min(ok, key=lambda r: r["frame_ms"]) if ok else None
         if best:
-            out.append(("512x512 RGB, <= 1 % max rel error, <= 10 ms (CPU, after compile)",
+            out.append(("512x512 RGB, <= 1 % max rel error, <= 5 ms (CPU, after compile)",
                         f"{best['frame_ms']:.1f} ms ({best['geometry']}, {best['nodes']} nodes; max err "
                         f"{max(best['sz50_dome_max'], best['sz85_dome_max']):.2%})",
-                        "pass" if best["frame_ms"] <= 10 else "FAIL", "sun zenith 50 and 85 deg, whole dome"))
-        tabs = [r for r in rows if "table" in r["label"]]
+                        "pass" if best["frame_ms"] <= 5 else "FAIL", "sun zenith 50 and 85 deg, whole dome"))
+        tabs = [r for r in rows if "table" in r["label"] or "rows" in r["label"]]
         tab_ok = [r for r in tabs if max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
         tb = min(tab_ok or tabs, key=lambda r: r["frame_ms"]) if tabs else None
         if tb:
             err = max(tb["sz50_dome_max"], tb["sz85_dome_max"])
-            out.append(("<= 2 ms with a precomputed sky-view table (build + lookup, error counted)",
+            out.append(("<= 1 ms with a sky-view table or per-row fit (build + lookup, error counted)",
                         f"{tb['frame_ms']:.1f} ms ({tb['label']}; max err {err:.2%})",
-                        "pass" if tb["frame_ms"] <= 2 and err <= 0.01 else "FAIL", "table rebuilt every frame"))
+                        "pass" if tb["frame_ms"] <= 1 and err <= 0.01 else "FAIL", "table rebuilt every frame"))
         comp = max(r["compile_s"] for r in rows if r["nodes"] <= 16)
         out.append(("compile <= 5 s", f"{comp:.1f} s (worst config with <= 16 nodes)",
                     "pass" if comp <= 5 else "FAIL", ""))
@@ -117,19 +117,20 @@ def plots(res: dict):
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
         for ax, sz in zip(axes, (50, 85)):
             for r in fw["rows"]:
-                key = ("table" if "table" in r["label"] else r["geometry"]) + ("" if r["spectral"] == "rgb" else
+                key = ("table" if "table" in r["label"] or "rows" in r["label"] else r["geometry"]) + ("" if r["spectral"] == "rgb" else
                                                                               f" {r['n_bands']} bands")
                 mk = {"plane-parallel": "s", "spherical": "o", "table": "*"}.get(key.split()[0], "^")
                 ax.scatter(r["frame_ms"], max(r[f"sz{sz}_dome_max"], 1e-7), marker=mk,
                            c="C0" if r["dtype"] == "float32" else "C3", s=40)
-                ax.annotate(f"{r['nodes'] if 'table' not in r['label'] else 'T'}", (r["frame_ms"],
+                tag = "T" if "table" in r["label"] else "R" if "rows" in r["label"] else r["nodes"]
+                ax.annotate(f"{tag}", (r["frame_ms"],
                             max(r[f"sz{sz}_dome_max"], 1e-7)), fontsize=7, xytext=(3, 3), textcoords="offset points")
             ax.axhline(0.01, ls="--", c="gray")
             ax.axvline(10, ls=":", c="gray")
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.set_xlabel("512x512 frame time (ms)")
-            ax.set_title(f"sun zenith {sz} deg (o spherical, s plane-parallel, * table; red float64)")
+            ax.set_title(f"sun zenith {sz} deg (o spherical, s plane-parallel, * table (T) or rows (R); red float64)")
         axes[0].set_ylabel("max relative error over the dome")
         fig.tight_layout()
         fig.savefig(RESULTS / "pareto.png", dpi=110)

@@ -1,0 +1,188 @@
+"""The forward model's floor: 512x512 frame time of the default kernel, round-robin in one process.
+
+    python -m benchmarks.bench_floor [--quick] [--repeats N] [--out PATH]
+
+Times, round-robin in one process (medians of ``--repeats`` rounds, every variant once per round),
+on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with the sun at zenith
+60 deg (RGB, float32, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` set for this process only):
+
+* ``render_directions`` with the default ``Model()`` (spherical, 8 view nodes) and with 6 nodes;
+* ``render_skyview`` (the sky-view table, its build counted, every frame);
+* ``render_rows`` (the grid's rows share a view zenith: 3 Chebyshev points in ``q = view . sun`` per
+  row, phase functions exact per pixel; everything counted, every frame);
+* the general ``inscattering_quadrature`` path (reached with one sun per direction), which the
+  default used before the spherical kernel ``inscattering_spherical``;
+* the exp floor: one jitted pass of ``exp`` over an (8, 3, P) array and its node sum, the least any
+  8-node kernel must do; frame times are also given as multiples of it (a ratio measured in the
+  same process, so less sensitive to the load of this shared machine than the milliseconds).
+
+Each variant's maximum relative error over the dome (the ``bench_forward`` direction set: an
+equal-angle grid plus rings near the horizon and the sun) against the converged reference
+(spherical, nested sun-path quadrature, 256 x 128 nodes, float64; ``--quick``: 128 x 64) for
+turbidity 3 and the sun at zenith 60 deg and 85 deg. Writes ``benchmarks/results/floor.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import time
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
+
+SUN_ZENITH = 60.0
+ERROR_SUN_ZENITHS = (60.0, 85.0)
+SUN_AZIMUTH = 135.0
+N_FRAME = 512
+
+
+def variants(frame, sun, params):
+    """name -> (zero-argument callable rendering the frame, callable(dirs, sun) for the error)."""
+    import jax
+    import jax.numpy as jnp
+
+    import atmos_jax as aj
+
+    def direct(model):
+        return (lambda: aj.render_directions(frame, sun, params, model),
+                lambda d, s: aj.render_directions(d, s, params, model, chunk_pixels=4096))
+
+    def table(**kw):
+        return (lambda: aj.render_skyview(frame, sun, params, aj.Model(), **kw),
+                lambda d, s: aj.render_skyview(d, s, params, aj.Model(), **kw))
+
+    def per_direction_sun(v, s, p, m):  # one sun per direction: the general inscattering_quadrature path
+        return aj.sky_radiance(v, jnp.broadcast_to(s, v.shape), p, m)
+
+    nodes = jnp.full((8, 3, frame.shape[0]), 0.1, frame.dtype)
+    exp_floor = jax.jit(lambda x: sum(jnp.exp(-x[i]) for i in range(x.shape[0])))  # (3, P)
+    out = {
+        "default Model() (8 nodes)": direct(aj.Model()),
+        "Model(nodes=6)": direct(aj.Model(nodes=6)),
+        "general path, 8 nodes (the kernel the default used before)": (
+            lambda: aj.render_directions(frame, sun, params, aj.Model(), radiance_fn=per_direction_sun),
+            lambda d, s: aj.render_directions(d, s, params, aj.Model(), chunk_pixels=4096,
+                                              radiance_fn=per_direction_sun)),
+        "sky-view table (default)": table(),
+        "render_rows (3 points in q per row, 16 nodes)": (
+            lambda: aj.render_rows(frame.reshape(N_FRAME, N_FRAME, 3), sun, params, aj.Model()),
+            lambda d, s: aj.render_rows(d, s, params, aj.Model())),
+        "exp floor (8 x 3 x P exp + node sum)": (lambda: exp_floor(nodes), None),
+    }
+    return out
+
+
+def row_grid(sun_zenith: float, n_grid: int):
+    """(Z, A, 3) directions whose rows share a zenith: equal-angle rows, the 85-90 deg band, rows at the sun.
+
+    Azimuths: ``2 n_grid`` equal steps plus the sun's azimuth and 0.25 ... 5 deg either side of it, so
+    the grid crosses the sun's aureole as ``bench_forward.error_directions`` does.
+    """
+    import numpy as np
+
+    offsets = np.array([0.0, 0.25, 0.5, 1.0, 2.0, 3.5, 5.0])
+    zen = np.concatenate([(np.arange(n_grid) + 0.5) * 90.0 / n_grid, np.linspace(85.0, 90.0, 6),
+                          sun_zenith + np.concatenate([offsets, -offsets[1:]])])
+    zen = np.sort(zen[(zen >= 0.0) & (zen <= 90.0)])
+    az = np.sort(np.concatenate([np.arange(2 * n_grid) * 360.0 / (2 * n_grid),
+                                 SUN_AZIMUTH + np.concatenate([offsets, -offsets[1:]])]))
+    Z, A = np.meshgrid(np.deg2rad(zen), np.deg2rad(az), indexing="ij")
+    d = np.stack([np.sin(Z) * np.sin(A), np.sin(Z) * np.cos(A), np.cos(Z)], -1)
+    d[..., 2] = np.maximum(d[..., 2], 0.0)
+    return d
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a 16x16 error grid and a 128 x 64-node reference")
+    ap.add_argument("--repeats", type=int, default=15, help="round-robin rounds (medians)")
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "results" / "floor.md"))
+    a = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import atmos_jax as aj
+
+    from . import hemisphere_dirs, machine_info
+    from .bench_forward import reference
+
+    info = machine_info()
+    grid, ref_nodes = (16, (128, 64)) if a.quick else (32, (256, 128))
+    frame = jnp.asarray(hemisphere_dirs(N_FRAME), jnp.float32)
+    sun = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float32)
+    params = aj.Params.from_turbidity(3.0).astype(jnp.float32)
+    cases = variants(frame, sun, params)
+
+    compile_s = {}
+    for name, (fn, _) in cases.items():
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        compile_s[name] = time.perf_counter() - t0
+    load_before = os.getloadavg()
+    times = {name: [] for name in cases}
+    for _ in range(a.repeats):
+        for name, (fn, _) in cases.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            times[name].append(time.perf_counter() - t0)
+    load_after = os.getloadavg()
+    med = {name: float(np.median(t)) * 1e3 for name, t in times.items()}
+
+    errs = {}
+    for sz in ERROR_SUN_ZENITHS:
+        d, s, masks, ref = reference(sz, "rgb", 16, grid, *ref_nodes)
+        d32, s32 = jnp.asarray(d, jnp.float32), jnp.asarray(s, jnp.float32)
+        rows = row_grid(sz, grid)
+        with jax.enable_x64(True):
+            rows_ref = np.asarray(aj.render_directions(jnp.asarray(rows.reshape(-1, 3)), jnp.asarray(s),
+                                                       aj.Params.from_turbidity(3.0).astype(jnp.float64),
+                                                       aj.reference_model(aj.Model(), *ref_nodes), chunk_pixels=64))
+        for name, (_, err_fn) in cases.items():
+            if err_fn is None:
+                continue
+            if name.startswith("render_rows"):
+                val = np.asarray(err_fn(jnp.asarray(rows, jnp.float32), s32), np.float64).reshape(-1, 3)
+                ref_used = rows_ref
+            else:
+                val = np.asarray(err_fn(d32, s32), np.float64)
+                ref_used = ref
+            ok = ref_used > 0
+            rel = np.where(ok, np.abs(val - ref_used) / np.where(ok, ref_used, 1.0), 0.0)
+            errs[(name, sz)] = float(rel.max())
+
+    floor = med["exp floor (8 x 3 x P exp + node sum)"]
+    base = med["default Model() (8 nodes)"]
+    lines = [
+        "# The forward model's floor (512 x 512, RGB, float32)", "",
+        f"Command: `python -m benchmarks.bench_floor{' --quick' if a.quick else ''} --repeats {a.repeats}` "
+        f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}). Machine: {info['cpu']}, {info['cores']} cores, "
+        f"jax {info['jax']}, `XLA_FLAGS={info['xla_flags']}`. Load average (1, 5, 15 min) before the timed "
+        f"rounds {tuple(round(x, 2) for x in load_before)}, after {tuple(round(x, 2) for x in load_after)} "
+        "(the machine is shared: compare the ratios, measured in the same process).", "",
+        f"Frame: {N_FRAME} x {N_FRAME} zenith x azimuth grid over the dome, sun zenith {SUN_ZENITH:g} deg, "
+        f"turbidity 3. Times: medians of {a.repeats} round-robin rounds after compile. Errors: max relative error "
+        f"over the dome ({grid}x{grid} grid + horizon band + sun rings) against spherical nested quadrature "
+        f"{ref_nodes[0]} x {ref_nodes[1]} nodes in float64 (`render_rows`: on a grid of rows, "
+        f"`bench_floor.row_grid`, {grid} equal-angle rows + the 85-90 deg band + rows and columns through the "
+        "sun's aureole, against the same reference).", "",
+        "| variant | ms per frame | x exp floor | x default | first call s | max error, sun 60 | max error, sun 85 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in cases:
+        e60 = errs.get((name, 60.0))
+        e85 = errs.get((name, 85.0))
+        lines.append(f"| {name} | {med[name]:.2f} | {med[name] / floor:.1f} | {med[name] / base:.2f} | "
+                     f"{compile_s[name]:.2f} | {'' if e60 is None else f'{e60:.3%}'} | "
+                     f"{'' if e85 is None else f'{e85:.3%}'} |")
+        print(lines[-1], flush=True)
+    out = pathlib.Path(a.out)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

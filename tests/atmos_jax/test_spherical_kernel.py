@@ -1,0 +1,87 @@
+"""The default spherical kernel (inscattering_spherical): the general quadrature's values and gradients.
+
+It must equal ``inscattering_quadrature`` (spherical, Chapman sun path) up to its sun-path fit,
+below the horizon give 0, tile without seams, and differentiate like it (finite, same gradient).
+"""
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import atmos_jax as aj
+from atmos_jax._band_optics import band_coefficients, band_wavelengths_m, phase_values
+from atmos_jax._integrate import inscattering_quadrature, inscattering_spherical
+from atmos_jax._optical import chapman_function
+from atmos_jax._view_nodes import FIT_MU_MIN, fitted_sun_lengths
+
+Z, A = np.meshgrid(np.deg2rad(np.r_[np.linspace(0, 88, 9), 89.5, 90.0, 93.0]), np.deg2rad(np.arange(0, 360, 30)),
+                   indexing="ij")
+VIEWS = np.asarray(aj.direction_from_angles(Z, A)).reshape(-1, 3)  # 144 directions, 12 below the horizon
+
+
+def _inputs(v, sun, p, model):
+    wl = band_wavelengths_m(model, v.dtype)
+    sca_r, sca_m, ext_r, ext_m = band_coefficients(p, model, wl)
+    cos_t = jnp.clip(v @ sun, -1.0, 1.0)
+    pr, pm = phase_values(cos_t, p, model, per_band=True)
+    return (v[:, 2], cos_t, sun[2], pr, pm, sca_r, sca_m, ext_r, ext_m, p.rayleigh_scale_height,
+            p.aerosol_scale_height)
+
+
+@functools.partial(jax.jit, static_argnames=("tile", "general"))
+def _radiance(v, sun, p, *, tile=4096, general=False):
+    args = _inputs(v, sun, p, aj.Model())
+    if general:
+        return inscattering_quadrature(*args, n_nodes=8, spherical=True, sun_path="chapman", n_sun=16)
+    return inscattering_spherical(*args, n_nodes=8, tile_pixels=tile)
+
+
+def test_sun_path_fit_against_chapman():
+    h = jnp.linspace(0.0, 20e3, 21)[:, None] * jnp.ones((1, 41))
+    for (lo, hi), tol in (((FIT_MU_MIN, 1.0), 1.5e-4), ((0.35, 0.64), 1e-5)):
+        m = jnp.linspace(lo, hi, 41)[None, :] * jnp.ones((21, 1))
+        rho_r, rho_m = jnp.exp(-h / 8000.0), jnp.exp(-h / 1200.0)
+        fit_r, fit_m = fitted_sun_lengths(h, 1.0 / m, rho_r, rho_m, 8000.0, 1200.0, lo, hi)
+        for fit, H, rho in ((fit_r, 8000.0, rho_r), (fit_m, 1200.0, rho_m)):
+            exact = H * rho * chapman_function((aj.EARTH_RADIUS_M + h) / H, m)
+            assert float(jnp.max(jnp.abs(fit / exact - 1.0))) < tol
+
+
+@pytest.mark.parametrize("sun_zenith", [30.0, 84.0, 95.0])  # fitted sun path, exact Chapman fallback, sun set
+def test_equals_general_quadrature_and_tiles_without_seams(sun_zenith):
+    sun = jnp.asarray(aj.sun_direction(sun_zenith, 200.0))
+    p = aj.Params.from_turbidity(4.0)
+    v = jnp.asarray(VIEWS)
+    fast = np.asarray(_radiance(v, sun, p))
+    tiled = np.asarray(_radiance(v, sun, p, tile=40))  # 4 tiles, the last padded
+    general = np.asarray(_radiance(v, sun, p, general=True))
+    scale = np.abs(general).max(axis=0)
+    assert np.abs(fast - general).max(axis=0).max() <= 2e-5 * scale.max()
+    np.testing.assert_array_equal(fast[VIEWS[:, 2] < -1e-6], 0.0)
+    np.testing.assert_allclose(tiled, fast, rtol=1e-5, atol=1e-12 * scale.max())
+    assert (fast >= 0).all()
+
+
+def test_gradient_matches_finite_differences_and_float32_runs():
+    sun = jnp.asarray(aj.sun_direction(30.0, 200.0))  # the fitted sun path
+    v = jnp.asarray(VIEWS)
+    p = aj.Params.from_turbidity(4.0)
+    grad = jax.grad(lambda p: _radiance(v, sun, p).sum())(p)
+    assert all(np.isfinite(np.asarray(g)).all() for g in jax.tree_util.tree_leaves(grad))
+    for name in ("c", "aerosol_scale_height", "rayleigh_scale_height"):
+        x = float(getattr(p, name))
+        step = 1e-5 * x
+        up, down = (float(_radiance(v, sun, eqx_replace(p, name, x + d)).sum()) for d in (step, -step))
+        np.testing.assert_allclose(float(getattr(grad, name)), (up - down) / (2 * step), rtol=1e-5)
+    v32 = jnp.asarray(VIEWS, jnp.float32)
+    out32 = np.asarray(_radiance(v32, sun.astype(jnp.float32), p.astype(jnp.float32), tile=40))
+    assert out32.dtype == np.float32 and np.isfinite(out32).all()
+    np.testing.assert_allclose(out32, np.asarray(_radiance(v, sun, p)), rtol=2e-4, atol=1e-9)
+
+
+def eqx_replace(p, name, value):
+    return eqx.tree_at(lambda q: getattr(q, name), p, jnp.asarray(value))
