@@ -5,8 +5,12 @@ the compile + first call and the steady time (median of 5) of a jitted float32 `
 256 x 256 RGB frame (spherical, 8 nodes), of a 64-band spectrum in 128 directions, and of the gradient
 of a sum over that spectrum with respect to ``Params`` (what a fit's Jacobian pays).
 
+``--judge``: instead, ``choose_model(..., polarization="auto")`` on a 400/550/700 nm sky (128 random
+directions above the horizon, sun zenith 50 deg, default ``Params``, tolerance 0.01, with and without a
+per-channel exposure factor) prints each multiple-scattering candidate's error against the polarized reference.
+
 Usage:
-    python -m benchmarks.bench_polarization   # prints a markdown table
+    python -m benchmarks.bench_polarization [--judge]   # prints markdown tables
 """
 
 from __future__ import annotations
@@ -30,6 +34,26 @@ def _time(f, *args):
         jax.block_until_ready(f(*args))
         runs.append(time.perf_counter() - t0)
     return first, float(np.median(runs))
+
+
+def judge():
+    """The model choice with polarization as a choice: every rung scalar, then polarized."""
+    rng = np.random.default_rng(0)
+    z = rng.uniform(0.02, 1.0, 128)
+    az = rng.uniform(0.0, 2 * np.pi, 128)
+    s = np.sqrt(1 - z * z)
+    views = np.stack([s * np.cos(az), s * np.sin(az), z], -1)
+    base = aj.Model(spectral="spectrum", wavelengths_nm=(400.0, 550.0, 700.0))
+    print("| exposure factor | multiple_scattering | polarization | error rms % | error max % |")
+    print("|---|---|---|---|---|")
+    for exposure_free in (False, True):
+        scene = dict(sun_dir=aj.sun_direction(50.0, 0.0), view_dirs=views, exposure_free=exposure_free)
+        model, info = aj.choose_model(scene, 0.01, base, max_samples=128, polarization="auto")
+        for c in info["multiple_scattering"]["candidates"]:
+            print(f"| {exposure_free} | {c['multiple_scattering']} | {c['polarization']} | {100 * c['error_rms']:.2f} | "
+                  f"{100 * c['error_max']:.2f} |")
+        print(f"| {exposure_free} | chosen: {model.multiple_scattering} | {model.polarization} | "
+              f"{100 * info['error_rms']:.2f} (verified) | {100 * info['error_max']:.2f} |", flush=True)
 
 
 def main():
@@ -59,4 +83,10 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if "--judge" in sys.argv[1:]:
+        jax.config.update("jax_enable_x64", True)
+        judge()
+    else:
+        main()
