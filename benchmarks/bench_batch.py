@@ -127,8 +127,9 @@ def single_fits(folder, names) -> dict:
                               multiple_scattering="none")
         out[name] = {n: (r.diagnostics.values[n], r.diagnostics.std[n]) for n in r.free}
         out[name].update({k: r.diagnostics.derived[k] for k in ("aod_550", "angstrom_exponent_440_870")})
-    print(f"  {len(names)} single fits in one process: {time.perf_counter() - t0:.1f} s", flush=True)
-    return out
+    wall = time.perf_counter() - t0
+    print(f"  {len(names)} single fits in one process: {wall:.1f} s", flush=True)
+    return out, wall
 
 
 def compare(batch_out: pathlib.Path, singles: dict) -> dict:
@@ -197,8 +198,10 @@ def aeronet_batch(work: pathlib.Path, outdir: pathlib.Path, workers: int) -> int
     fig.tight_layout()
     outdir.mkdir(parents=True, exist_ok=True)
     fig.savefig(outdir / "batch_aeronet.png", dpi=110)
-    lines += ["", "Our ssa is fixed at 1 unless the fit frees it (the default without direct-sun data), so its "
-              "row compares a fixed value where ssa was not fitted.", "", "![ours vs AERONET](batch_aeronet.png)"]
+    n_free = int(ok["aerosol_ssa_free"].astype(str).str.lower().isin(["true", "1", "1.0"]).sum())
+    lines += ["", f"The manifest's `direct` column gives every Haifa direct-sun file (`.lev15`); ssa is fitted where a "
+              f"direct-sun AOD matched the sequence ({n_free} of {len(ok)}) and fixed at 1 elsewhere, so those rows "
+              "compare a fixed value.", "", "![ours vs AERONET](batch_aeronet.png)"]
     (outdir / "batch_aeronet.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
@@ -229,10 +232,10 @@ def main(argv=None) -> int:
         table = pd.read_csv(out / "results.csv")
         runs[w] = {"wall_s": wall, "fits_per_s": a.n / wall, "n_fitted": int((table["status"] != "error").sum()),
                    "median_item_wall_s": float(table["wall_time_s"].median()), "out": str(out)}
-    singles = single_fits(work / "photos", [f"frame{k:03d}" for k in range(a.n)])
+    singles, singles_wall = single_fits(work / "photos", [f"frame{k:03d}" for k in range(a.n)])
     equal = {w: compare(pathlib.Path(r["out"]), singles) for w, r in runs.items()}
     summary = {"n": a.n, "separate_walls_s": walls, "separate_total_extrapolated_s": sep_total,
-               "batch": runs, "equality": equal, "flags": FIT_FLAGS, "cpus": os.cpu_count(),
+               "batch": runs, "single_loop_wall_s": singles_wall, "equality": equal, "flags": FIT_FLAGS, "cpus": os.cpu_count(),
                "load_average_at_end": os.getloadavg()}
     outdir = pathlib.Path(a.out)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -259,6 +262,11 @@ def report(s: dict) -> str:
         where = "in-process" if int(w) == 0 else f"{w} Dask workers"
         lines.append(f"| `atmos-fit batch --workers {w}` ({where}), one fresh process, empty cache | "
                      f"{r['wall_s']:.1f} | {r['fits_per_s']:.3f} | {r['fits_per_s'] / sep_rate:.1f}x |")
+    if s.get("single_loop_wall_s"):
+        loop = s["single_loop_wall_s"]
+        lines.append(f"| a Python loop of `fitting.fit_image` in one process (no outputs written; the equality "
+                     f"reference, run after the batches: warm in-process caches) | {loop:.1f} | {n / loop:.3f} | "
+                     f"{n / loop / sep_rate:.1f}x |")
     lines += ["", "Equality with the single-item fit (`fitting.fit_image`, same model and free set; estimates "
               "c, v, g, AOD(550), alpha(440/870)):", "",
               "| run | values within 1e-3 rel or 0.1 sigma | worst relative | worst in sigma |", "|---|---|---|---|"]
