@@ -150,7 +150,10 @@ def run(quick: bool = False) -> dict:
                 jnp.float64), reference_model(aj.Model(), *ref_nodes), chunk_pixels=64))
         val = np.asarray(aj.render_rows(jnp.asarray(grid, jnp.float32), jnp.asarray(sun, jnp.float32), pp,
                                         aj.Model()), np.float64).reshape(-1, 3)
-        masks = dict(dome=np.ones(len(ref), bool))
+        flat = grid.reshape(-1, 3)
+        zen = np.degrees(np.arccos(np.clip(flat[:, 2], -1, 1)))
+        ang = np.degrees(np.arccos(np.clip(flat @ sun, -1, 1)))
+        masks = dict(dome=np.ones(len(ref), bool), horizon=zen >= 85.0, sun=ang <= 5.0)
         for k, e in errors(val, ref, masks).items():
             row[f"sz{int(sz)}_{k}"] = e
     rows.append(row)
