@@ -41,9 +41,10 @@ __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model
            "MS_LADDER", "MAX_FACTOR", "POLARIZATION_REFERENCE"]
 
 #: Cost of one view node relative to a spherical node (measured, ``benchmarks/results/summary.md``:
-#: 512x512 RGB float32 on a 2-core CPU, plane-parallel 0.5-0.8 of spherical at 4-64 nodes; a
-#: spherical frame ~ 7 ms + 2.4 ms per node, i.e. a per-pixel overhead of ~ 3 nodes).
-_GEOMETRY_COST = {"plane-parallel": 0.6, "spherical": 1.0}
+#: 512x512 RGB float32 on a 2-core CPU, with the spherical kernel ``inscattering_spherical``: plane-parallel
+#: 0.58-0.84 (median 0.70) of spherical at 4-64 nodes; a spherical frame ~ 26 ms + 9.0 ms per node on the
+#: loaded VM of that run, i.e. a per-pixel overhead of ~ 2.9 nodes).
+_GEOMETRY_COST = {"plane-parallel": 0.7, "spherical": 1.0}
 _PER_PIXEL_OVERHEAD_NODES = 3.0
 #: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
