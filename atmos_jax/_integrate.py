@@ -201,7 +201,6 @@ TILE_PIXELS = 4096
 def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
                     n_nodes):
     """:func:`inscattering_spherical` on one tile: (B, P) radiance, channel-major."""
-    dtype = mu_view.dtype
     R = EARTH_RADIUS_M
     h_c, k_r, k_m, h_m = placement
     nodes = view_nodes_node_major(mu_view, cos_theta, mu_sun, h_c, n_nodes, True, k_r, k_m, h_m)

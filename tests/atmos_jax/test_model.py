@@ -182,7 +182,9 @@ def test_one_sun_per_direction_equals_separate_calls(model):
     p = aj.Params.from_turbidity(2.5)
     joint = np.asarray(aj.sky_radiance(v, suns, p, model))
     each = np.stack([np.asarray(aj.sky_radiance(v[i], suns[i], p, model)) for i in range(6)])
-    np.testing.assert_allclose(joint, each, rtol=1e-10, atol=1e-14)
+    # one sun per call takes the default's tiled kernel (inscattering_spherical: sun-path columns from a
+    # Chebyshev fit, within 2e-5 of exact); one sun per direction the general quadrature
+    np.testing.assert_allclose(joint, each, rtol=2e-5, atol=1e-14)
 
 
 def test_scans_share_the_multiple_scattering_solve_per_sun():
@@ -193,4 +195,4 @@ def test_scans_share_the_multiple_scattering_solve_per_sun():
     p = aj.Params.from_turbidity(2.5)
     joint = np.asarray(jax.jit(aj.sky_radiance_scans, static_argnums=4)(v, suns, idx, p, m))
     each = np.asarray(jax.jit(aj.sky_radiance, static_argnums=3)(v, suns[idx], p, m))
-    np.testing.assert_allclose(joint, each, rtol=1e-10)
+    np.testing.assert_allclose(joint, each, rtol=2e-5)  # single scattering: one-sun kernel vs the general one
