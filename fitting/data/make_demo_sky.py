@@ -2,7 +2,7 @@
 """Regenerate the bundled demo sky (``demo_sky.exr``, ``demo_scene.json``, ``demo_truth.json``).
 
 A 96 x 96 all-sky equidistant fisheye, sun at zenith 50 deg / azimuth 135 deg,
-rendered with ``atmos_jax.Model(nodes=8, multiple_scattering="sos")`` (spherical, single
+rendered with ``atmos_jax.Model(nodes=8, multiple_scattering="sos")`` (spherical, polarized Rayleigh by default, single
 scattering plus successive orders) in linear sRGB with the ASTM G173 solar spectrum, at AOD(550) = 0.20 and v = 3.3 (Angstrom 1.3), other
 parameters at their defaults; multiplied by an exposure of 40 and given 2 %
 Gaussian relative noise (seed 20240601).
