@@ -1,4 +1,5 @@
-"""The NumPy port that the fitting benchmark hands to scipy is the same model as atmos_jax (to 1e-10)."""
+"""The NumPy port that the fitting benchmark hands to scipy is the same model as atmos_jax (to 1e-10; 2e-5 for the
+default spherical kernel's fitted sun-path columns)."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -17,4 +18,6 @@ def test_numpy_port_equals_the_jax_model(geometry, sun_zenith):
     ours = np.asarray(aj.sky_radiance(jnp.asarray(views), jnp.asarray(sun), p, aj.Model(nodes=8, geometry=geometry)))
     port = numpy_reference.sky_radiance(views, sun, float(p.c), float(p.v), float(p.K), float(p.p_n), float(p.g),
                                         nodes=8, spherical=geometry == "spherical")
-    np.testing.assert_allclose(port, ours, rtol=1e-10)
+    # the port evaluates the exact Chapman sun-path columns; the default spherical kernel fits them with a
+    # small Chebyshev series for suns above mu 0.2 (atmos_jax.inscattering_spherical: within 2e-5)
+    np.testing.assert_allclose(port, ours, rtol=2e-5 if geometry == "spherical" else 1e-10)
