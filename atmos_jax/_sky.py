@@ -61,6 +61,9 @@ def sky_spectral_radiance(
     mu_v = v[:, 2]
     sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
     pr, pm = phase_values(cos_t, params, model, per_band=True)  # pm: (P,), or (P, B) for the Mie table
+    # the view-ray kernels' common arguments (both quadrature kernels take them in this order)
+    kernel_args = (mu_v, cos_t, mu_sun, pr, pm, sca_r, sca_m, ext_r, ext_m, params.rayleigh_scale_height,
+                   params.aerosol_scale_height)
     if model.integration == "closed-form":
         out = inscattering_plane_parallel_layers(
             mu_v,
@@ -74,34 +77,10 @@ def sky_spectral_radiance(
         )
         out = jnp.where((mu_v >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
     elif model.geometry == "spherical" and model.sun_path == "chapman" and not per_row:  # the default: fast kernel
-        out = inscattering_spherical(
-            mu_v,
-            cos_t,
-            mu_sun,
-            pr,
-            pm,
-            sca_r,
-            sca_m,
-            ext_r,
-            ext_m,
-            params.rayleigh_scale_height,
-            params.aerosol_scale_height,
-            n_nodes=model.nodes,
-            differentiate_nodes=model.differentiate_nodes,
-        )
+        out = inscattering_spherical(*kernel_args, n_nodes=model.nodes, differentiate_nodes=model.differentiate_nodes)
     else:
         out = inscattering_quadrature(
-            mu_v,
-            cos_t,
-            mu_sun,
-            pr,
-            pm,
-            sca_r,
-            sca_m,
-            ext_r,
-            ext_m,
-            params.rayleigh_scale_height,
-            params.aerosol_scale_height,
+            *kernel_args,
             n_nodes=model.nodes,
             spherical=model.geometry == "spherical",
             sun_path=model.sun_path,

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._errors import InputError
-from ._radiance_units import ABSOLUTE_UNITS, fractional_day_of_year
+from ._radiance_units import ABSOLUTE_UNITS, NO_DATE_NOTE, distance_factor, fractional_day_of_year
 
 __all__ = ["photo_channel_scale"]
 
@@ -61,13 +61,13 @@ def photo_channel_scale(scene, n_channels: int) -> tuple[np.ndarray, list]:
                          f"{scene.color_space!r} has no sensor response to weight the radiance with",
                          'give the sensor\'s curves ("color": {"space": "camera", "response": "qe.csv"}) or '
                          '"space": "xyz", or fit it uncalibrated (drop "calibrated" and "radiometric_factor")')
-    from atmos_jax import channel_radiance_factor, earth_sun_distance_factor
+    from atmos_jax import channel_radiance_factor
 
     day = fractional_day_of_year(scene.time_utc)
-    dist = 1.0 if day is None else float(earth_sun_distance_factor(day))
+    dist = distance_factor(day)
     notes = [f"calibrated photo: pixel values {given} are the response-weighted mean spectral radiance "
              f"({ABSOLUTE_UNITS}); the model is scaled by the ASTM G173 irradiance weighted by each channel's "
              f"response x Earth-Sun factor {dist:.4f}; no exposure fitted"]
     if day is None:
-        notes.append("no date: the Earth-Sun distance factor is taken as 1 (error up to 3.5 %)")
+        notes.append(NO_DATE_NOTE)
     return np.asarray(channel_radiance_factor(output, scene.color_camera)) * dist / factor, notes

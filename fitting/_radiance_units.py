@@ -12,7 +12,7 @@ Example:
 
 from __future__ import annotations
 
-__all__ = ["fractional_day_of_year", "unit_scale", "ABSOLUTE_UNITS"]
+__all__ = ["fractional_day_of_year", "unit_scale", "ABSOLUTE_UNITS", "distance_factor", "NO_DATE_NOTE"]
 
 ABSOLUTE_UNITS = "W m-2 sr-1 nm-1"
 
@@ -28,14 +28,26 @@ def fractional_day_of_year(t) -> float | None:
     return tt.tm_yday + (tt.tm_hour + tt.tm_min / 60.0) / 24.0
 
 
+#: the note of a fit whose data have no date, so the Earth-Sun distance is not known
+NO_DATE_NOTE = "no date: the Earth-Sun distance factor is taken as 1 (error up to 3.5 %)"
+
+
+def distance_factor(day_of_year: float | None) -> float:
+    """``atmos_jax.earth_sun_distance_factor`` of a (fractional) day of the year; 1 without a date
+    (the caller notes :data:`NO_DATE_NOTE`)."""
+    from atmos_jax import earth_sun_distance_factor
+
+    return 1.0 if day_of_year is None else float(earth_sun_distance_factor(day_of_year))
+
+
 def unit_scale(units: str | None, day_of_year: float | None, bandwidth_nm: float, notes: list):
     """(scale_per_nm callable or None, exposure mode) for a radiance unit; appends a note on what was done."""
-    from atmos_jax import earth_sun_distance_factor, solar_irradiance_at
+    from atmos_jax import solar_irradiance_at
 
     if units == ABSOLUTE_UNITS:
-        esd = 1.0 if day_of_year is None else earth_sun_distance_factor(day_of_year)
+        esd = distance_factor(day_of_year)
         if day_of_year is None:
-            notes.append("no date: the Earth-Sun distance factor is taken as 1 (error up to 3.5 %)")
+            notes.append(NO_DATE_NOTE)
         notes.append(f"absolute radiances compared via ASTM G173 irradiance averaged over {bandwidth_nm:g} nm "
                      f"x Earth-Sun factor {esd:.4f}")
         return (lambda wl_nm: float(solar_irradiance_at((wl_nm,), bandwidth_nm)[0]) * esd), "fixed"
