@@ -118,6 +118,8 @@ def _solve_many(theta0, args, solver, max_steps, width):
     one = lambda ta: _solve_one(ta[0], ta[1], solver, max_steps)  # noqa: E731
     if width >= theta0.shape[0]:
         return jax.vmap(one)((theta0, args))
+    if width == 1:  # a scan over the items, each solve unbatched (its conds stay conds, not selects)
+        return jax.lax.map(one, (theta0, args))
     return jax.lax.map(one, (theta0, args), batch_size=width)
 
 

@@ -29,6 +29,7 @@ import optimistix as optx
 import atmos_jax
 
 from ._errors import InputError
+from ._levenberg_marquardt import LevenbergMarquardt
 from ._least_squares import (FitArgs, MSLinearization, expanded_multiple_scattering, multiple_scattering_rows,
                              params_from_theta, residuals, residuals_from_prediction, single_scattering_rows,
                              zero_ms_linearization)
@@ -60,7 +61,7 @@ def result_message(result) -> str:
 def make_solver(name: str, rtol: float, atol: float):
     """The optimistix solver of a name in ``SOLVERS`` (``InputError`` for another name)."""
     if name == "lm":
-        return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+        return LevenbergMarquardt(rtol=rtol, atol=atol)
     if name == "dogleg":
         return optx.Dogleg(rtol=rtol, atol=atol)
     if name == "gauss-newton":

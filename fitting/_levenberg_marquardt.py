@@ -1,0 +1,77 @@
+"""Levenberg-Marquardt that stops at the resolution of its Jacobian.
+
+``optimistix.LevenbergMarquardt`` terminates on the Cauchy test between two ACCEPTED
+steps (the change of theta and of every residual within ``atol + rtol |.|``). The fits'
+Jacobians are not the exact derivative of their residuals: the model's view nodes are
+frozen under differentiation (``Model.differentiate_nodes=False``, about 6x cheaper,
+within the quadrature error). At the point where the approximate Jacobian's normal
+equations are solved, the true gradient is not exactly zero, so the next tiny step may
+raise the loss by a few 1e-12 of itself; it is rejected, the damping grows 4x, the
+proposal does not change (the damping is negligible against ``J^T J``), and optimistix
+goes on rejecting for 15-25 steps until the damping finally shrinks the step below the
+Cauchy tolerance. Measured on the batch benchmark's photos (4096 pixels, ``fast``
+model): 20-33 steps where the optimum was reached in 4-5, each step a residual and a
+Jacobian.
+
+:class:`LevenbergMarquardt` is optimistix's solver (same descent, trust region, Cauchy
+test) with one more way to stop: after a REJECTED step, when the step it proposes next
+would change chi^2 (= 2 x loss) by less than ``stall_chi2`` to first order,
+``|J delta|^2 < stall_chi2`` (J at the last accepted point), the solve ends there with
+``RESULTS.successful``: the proposal is far below the statistical resolution (1e-6 in
+chi^2 is a step of 1e-3 standard errors) and the loss can no longer tell it apart from
+rounding. The test is scale-free (chi^2 units, whatever the parameters' coordinates)
+and costs one Jacobian-vector product, taken only after a rejection.
+
+Example:
+    >>> solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8)                      # doctest: +SKIP
+    >>> optx.least_squares(residuals, solver, theta0, args=args, throw=False)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+
+__all__ = ["LevenbergMarquardt", "STALL_CHI2"]
+
+#: a proposal after a rejected step whose first-order chi^2 change is below this ends the solve
+STALL_CHI2 = 1e-6
+
+
+class LevenbergMarquardt(optx.AbstractGaussNewton):
+    """``optimistix.LevenbergMarquardt`` that also stops when, after a rejected step, its next step would
+    change chi^2 by less than ``stall_chi2`` (first order); see the module docstring."""
+
+    rtol: float
+    atol: float
+    norm: Callable
+    descent: optx.DampedNewtonDescent
+    search: optx.ClassicalTrustRegion
+    verbose: Callable
+    stall_chi2: float
+
+    def __init__(self, rtol: float, atol: float, stall_chi2: float = STALL_CHI2, verbose: bool = False):
+        reference = optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=lx.QR(), verbose=verbose)
+        self.rtol = rtol
+        self.atol = atol
+        self.norm = reference.norm
+        self.descent = reference.descent
+        self.search = reference.search
+        self.verbose = reference.verbose
+        self.stall_chi2 = float(stall_chi2)
+
+    def terminate(self, fn, y, args, options, state, tags):
+        done, result = super().terminate(fn, y, args, options, state, tags)
+        rejected = state.num_steps_since_acceptance > 0
+
+        def chi2_change(_):
+            step = jax.tree_util.tree_map(lambda a, b: a - b, state.y_eval, y)
+            jd = state.f_info.jac.mv(step)
+            return sum(jnp.sum(x * x) for x in jax.tree_util.tree_leaves(jd))
+
+        change = jax.lax.cond(rejected, chi2_change, lambda _: jnp.asarray(jnp.inf, jnp.result_type(float)), None)
+        return done | (rejected & (change < self.stall_chi2)), result
