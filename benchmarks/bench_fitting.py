@@ -1,4 +1,5 @@
-"""Fit a synthetic 128x128 sky photo: optimistix Levenberg-Marquardt (JAX, exact Jacobians) vs
+"""Fit a synthetic 128x128 sky photo: ``fitting.LevenbergMarquardt`` (optimistix's, stopping at its
+Jacobian's resolution; JAX, automatic Jacobians) vs
 ``scipy.optimize.least_squares`` with finite-difference Jacobians on the NumPy port of the same model.
 
 Same directions, same synthetic data (1 % Gaussian noise, fixed seed), same free parameters in
@@ -63,7 +64,7 @@ def run(quick: bool = False) -> dict:
         theta0 = np.array([np.log(START[0]), START[1], START[2]])
         base = aj.Params()
         args = (jnp.asarray(views_np), jnp.asarray(sun_np), jnp.asarray(data), jnp.asarray(sigma), base)
-        solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+        solver = fitting.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
 
         @jax.jit
         def fit(t0, args):

@@ -53,6 +53,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_batch": ("fit_many",),
     "_manifest": ("ManifestItem", "manifest_items", "read_manifest"),
     "_dask": ("require_dask",),
+    "_levenberg_marquardt": ("LevenbergMarquardt",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)
@@ -102,3 +103,4 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._batch import fit_many  # noqa: F401
     from ._manifest import ManifestItem, manifest_items, read_manifest  # noqa: F401
     from ._dask import require_dask  # noqa: F401
+    from ._levenberg_marquardt import LevenbergMarquardt  # noqa: F401
