@@ -19,11 +19,12 @@ LO = np.array([0.2, 2.0, 0.0])
 HI = np.array([30.0, 5.0, 0.95])
 
 
-def _setup():
+def log_prob_factory(model=MODEL):
+    """(log_prob(theta), theta_true) of the 200-sample spectrum rendered and judged with ``model`` (free c, v, g)."""
     view = jnp.asarray(aj.direction_from_angles(np.deg2rad(60.0), np.deg2rad(300.0)))
     sun = jnp.asarray(aj.sun_direction(50.0, 135.0))
     truth = aj.Params.from_turbidity(3.0)
-    clean = aj.sky_radiance(view, sun, truth, MODEL)
+    clean = aj.sky_radiance(view, sun, truth, model)
     rng = np.random.default_rng(2)
     data = clean * (1 + 0.01 * jnp.asarray(rng.standard_normal(clean.shape)))
     sigma = 0.01 * clean
@@ -31,7 +32,7 @@ def _setup():
 
     def log_prob(theta):
         p = aj.Params(c=theta[0] * 1e-16, v=theta[1], g=theta[2])
-        r = (aj.sky_radiance(view, sun, p, MODEL) - data) / sigma
+        r = (aj.sky_radiance(view, sun, p, model) - data) / sigma
         inside = jnp.all((theta > LO) & (theta < HI))
         return jnp.where(inside, -0.5 * jnp.sum(r * r), -jnp.inf)
 
@@ -40,7 +41,7 @@ def _setup():
 
 def run(quick: bool = False) -> dict:
     with jax.enable_x64(True):
-        log_prob, theta_true = _setup()
+        log_prob, theta_true = log_prob_factory()
         single = jax.jit(log_prob)
         batched = jax.jit(jax.vmap(log_prob))
         n_walkers = 32

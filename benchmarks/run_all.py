@@ -18,7 +18,7 @@ import time
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
-ORDER = ("forward", "gradients", "fitting", "mcmc", "scaling", "gpu")
+ORDER = ("forward", "gradients", "fitting", "mcmc", "ms", "scaling", "gpu")
 
 
 def _row(rows, **want):
@@ -28,8 +28,21 @@ def _row(rows, **want):
     return None
 
 
+#: issue 13's targets (issue 4's were value + Jacobian <= 5x, fit >= 20x scipy, >= 1e5 log-prob/s, GPU 60 fps)
+JACOBIAN_MAX_RATIO = 3.0
+FIT_MIN_SPEEDUP = 50.0
+LOGPROB_MIN_RATE = 3e5
+GPU_MIN_FPS = 200.0
+FRAME_MAX_MS = 5.0
+TABLE_MAX_MS = 1.0
+
+
+def _status(ok: bool) -> str:
+    return "pass" if ok else "FAIL"
+
+
 def targets(res: dict) -> list[tuple[str, str, str, str]]:
-    """(target, measured, status, note) rows."""
+    """(target, measured, status, note) rows: issue 13's targets, then the multiple-scattering rows."""
     out = []
     fw = res.get("forward")
     if fw:
@@ -38,18 +51,18 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
               and "rows" not in r["label"] and max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
         best = min(ok, key=lambda r: r["frame_ms"]) if ok else None
         if best:
-            out.append(("512x512 RGB, <= 1 % max rel error, <= 5 ms (CPU, after compile)",
+            out.append((f"512x512 RGB, <= 1 % max rel error, <= {FRAME_MAX_MS:g} ms (CPU, after compile)",
                         f"{best['frame_ms']:.1f} ms ({best['geometry']}, {best['nodes']} nodes; max err "
                         f"{max(best['sz50_dome_max'], best['sz85_dome_max']):.2%})",
-                        "pass" if best["frame_ms"] <= 5 else "FAIL", "sun zenith 50 and 85 deg, whole dome"))
+                        _status(best["frame_ms"] <= FRAME_MAX_MS), "sun zenith 50 and 85 deg, whole dome"))
         tabs = [r for r in rows if "table" in r["label"] or "rows" in r["label"]]
         tab_ok = [r for r in tabs if max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
         tb = min(tab_ok or tabs, key=lambda r: r["frame_ms"]) if tabs else None
         if tb:
             err = max(tb["sz50_dome_max"], tb["sz85_dome_max"])
-            out.append(("<= 1 ms with a sky-view table or per-row fit (build + lookup, error counted)",
+            out.append((f"<= {TABLE_MAX_MS:g} ms with a sky-view table or per-row fit (build + lookup, error counted)",
                         f"{tb['frame_ms']:.1f} ms ({tb['label']}; max err {err:.2%})",
-                        "pass" if tb["frame_ms"] <= 1 and err <= 0.01 else "FAIL", "table rebuilt every frame"))
+                        _status(tb["frame_ms"] <= TABLE_MAX_MS and err <= 0.01), "table rebuilt every frame"))
         comp = max(r["compile_s"] for r in rows if r["nodes"] <= 16)
         out.append(("compile <= 5 s", f"{comp:.1f} s (worst config with <= 16 nodes)",
                     "pass" if comp <= 5 else "FAIL", ""))
@@ -61,20 +74,20 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
         note = "jax.jacfwd, view nodes frozen (as fits use)" if frozen else "jax.jacfwd"
         if frozen and exact:
             note += f"; exact node tangents x{exact[0]['ratio']:.2f}"
-        out.append(("value + Jacobian (5 params) <= 5x forward", f"x{used:.2f} (64x64x3, float64, spherical)",
-                    "pass" if used <= 5 else "FAIL", note))
+        out.append((f"value + Jacobian (5 params) <= {JACOBIAN_MAX_RATIO:g}x forward",
+                    f"x{used:.2f} (64x64x3, float64, spherical)", _status(used <= JACOBIAN_MAX_RATIO), note))
     ft = res.get("fitting")
     if ft:
         eq = max(ft["jax"]["rel_error"]) <= max(ft["scipy"]["rel_error"]) * 1.05 + 1e-6
-        out.append(("fit 128x128 >= 20x faster than scipy FD at equal or better error",
+        out.append((f"fit 128x128 >= {FIT_MIN_SPEEDUP:g}x faster than scipy FD at equal or better error",
                     f"x{ft['speedup']:.1f} (x{ft['speedup_with_compile']:.1f} incl. compile); param err "
                     f"{max(ft['jax']['rel_error']):.1e} vs {max(ft['scipy']['rel_error']):.1e}",
-                    "pass" if ft["speedup"] >= 20 and eq else "FAIL", f"{ft['pixels']} pixels"))
+                    _status(ft["speedup"] >= FIT_MIN_SPEEDUP and eq), f"{ft['pixels']} pixels"))
     mc = res.get("mcmc")
     if mc:
         r = max(mc["evals_per_s"].values())
-        out.append((">= 1e5 log-prob evals/s (200-sample spectrum)", f"{r:.3g} /s (jit+vmap)",
-                    "pass" if r >= 1e5 else "FAIL", f"python loop {mc['evals_per_s']['python_loop']:.3g} /s"))
+        out.append((f">= {LOGPROB_MIN_RATE:.0e} log-prob evals/s (200-sample spectrum)", f"{r:.3g} /s (jit+vmap)",
+                    _status(r >= LOGPROB_MIN_RATE), f"python loop {mc['evals_per_s']['python_loop']:.3g} /s"))
     sc = res.get("scaling")
     if sc:
         s = sc.get("log_log_slope_time_vs_pixels")
@@ -90,10 +103,70 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
     gp = res.get("gpu")
     if gp:
         if gp.get("skipped"):
-            out.append(("GPU 1080p >= 60 fps", "skipped", "skipped", gp["reason"]))
+            out.append((f"GPU 1920x1080 >= {GPU_MIN_FPS:g} fps", "skipped", "skipped", gp["reason"]))
         else:
             fps = gp["fps_1080p_spherical"]
-            out.append(("GPU 1080p >= 60 fps", f"{fps:.0f} fps", "pass" if fps >= 60 else "FAIL", gp["device"]))
+            out.append((f"GPU 1920x1080 >= {GPU_MIN_FPS:g} fps", f"{fps:.0f} fps", _status(fps >= GPU_MIN_FPS),
+                        gp["device"]))
+    out += ms_targets(res)
+    return out
+
+
+def _ms_reference_words(ms: dict) -> str:
+    ref = ms.get("reference")
+    if not ref:
+        return "against the converged reference"
+    return (f"against spherical nested-quadrature {ref['nodes']}x{ref['sun_nodes']}-node float64 single scattering + "
+            f"{ref['multiple_scattering']} ({ref['polarization']} polarization)")
+
+
+def ms_targets(res: dict) -> list[tuple[str, str, str, str]]:
+    """The rows with multiple scattering on (``bench_ms``), judged by the single-scattering targets for comparison."""
+    ms = res.get("ms")
+    if not ms:
+        return []
+    out = []
+    cmp = " (the single-scattering target, for comparison)"
+    fw = ms["forward"][0]
+    err = max(fw["sz50_dome_max"], fw["sz85_dome_max"])
+    out.append((f"multiple scattering: {fw['pixels']} RGB directions, <= {FRAME_MAX_MS:g} ms" + cmp,
+                f"{fw['frame_ms']:.1f} ms (single scattering alone {fw['single_scattering_ms']:.1f} ms); max err "
+                f"{fw['sz50_dome_max']:.2%} / {fw['sz85_dome_max']:.2%} (sun zenith 50 / 85 deg)",
+                _status(fw["frame_ms"] <= FRAME_MAX_MS and err <= 0.01),
+                f"{fw['model_words']}; " + _ms_reference_words(ms)))
+    if len(ms["forward"]) > 1:
+        fb = ms["forward"][1]
+        out.append(("multiple scattering: the fit's model at its pixel budget (reported)",
+                    f"{fb['frame_ms']:.1f} ms ({fb['pixels']} directions, float64; the field alone "
+                    f"{fb['field_ms']:.1f} ms)", "reported", fb["model_words"]))
+    jc = ms["jacobian"]
+    t = jc["times"]
+    solver = t["solver residual with the expansion: value + jacfwd"]["ms"]
+    out.append((f"multiple scattering: value + Jacobian of the solver's residual <= {JACOBIAN_MAX_RATIO:g}x forward" + cmp,
+                f"x{jc['ratio_solver_jacobian_to_whole_forward']:.2f} of the whole-model forward, "
+                f"x{jc['ratio_solver_jacobian_to_solver_forward']:.2f} of its own ({solver:.1f} ms; {jc['rows']}x"
+                f"{jc['channels']}, {len(jc['free'])} params, float64)",
+                _status(jc["ratio_solver_jacobian_to_whole_forward"] <= JACOBIAN_MAX_RATIO),
+                f"the expansion update per outer step x{jc['ratio_update_to_whole_forward']:.2f}; the whole model's "
+                f"value + jacfwd x{jc['ratio_whole_jacobian_to_whole_forward']:.2f}"))
+    fit = ms["fit"]
+    w, f = fit["warm"], fit["first_call"]
+    note = ""
+    ft = res.get("fitting")
+    if ft:
+        note = (f"; single scattering (bench_fitting, {ft['pixels']} pixels): jax {ft['jax']['time_s']:.2f} s, "
+                f"scipy FD {ft['scipy']['time_s']:.2f} s")
+    out.append((f"multiple scattering: default fit_image of a {fit['grid']} photo (reported)",
+                f"{w['wall_s']:.2f} s after compile ({f['wall_s']:.1f} s with compile); {w['steps']} steps, "
+                f"{w['outer_iterations']} outer iterations; AOD(550) err {fit['rel_error']['aod550']:.1e}, "
+                f"v err {fit['rel_error']['v']:.1e}", "reported",
+                f"{fit['model_words']}; {fit['pixels']} pixels; model choice, solves and diagnostics counted" + note))
+    mc = ms["mcmc"]
+    r = max(mc["evals_per_s"]["multiple_scattering"].values())
+    r_ss = max(mc["evals_per_s"]["single_scattering"].values())
+    out.append((f"multiple scattering: >= {LOGPROB_MIN_RATE:.0e} log-prob evals/s (200-sample spectrum)" + cmp,
+                f"{r:.3g} /s (jit+vmap; the same model without multiple scattering {r_ss:.3g} /s)",
+                _status(r >= LOGPROB_MIN_RATE), mc["model_words"] + " (the whole model, as sample_posterior)"))
     return out
 
 
@@ -206,6 +279,7 @@ def markdown(res: dict, meta: dict) -> str:
               f"one Python call per walker {e['python_loop']:.3g}. emcee ({mc['n_walkers']} walkers, "
               f"{mc['n_steps']} steps, vectorized): {mc['ess']:.0f} effective samples in {mc['wall_s']:.1f} s = "
               f"{mc['ess_per_s']:.1f} ESS/s (acceptance {mc['acceptance']:.2f})."]
+    L += ms_markdown(res.get("ms"))
     sc = res.get("scaling")
     if sc:
         L += ["", "## Scaling (render of an equirectangular camera, spherical, chunks of 16384 pixels)", "",
@@ -219,6 +293,44 @@ def markdown(res: dict, meta: dict) -> str:
     if gp:
         L += ["", "## GPU", "", "skipped: " + gp["reason"] if gp.get("skipped") else json.dumps(gp)]
     return "\n".join(L) + "\n"
+
+
+def ms_markdown(ms) -> list[str]:
+    """The multiple-scattering section (``bench_ms``); nothing for results without it."""
+    if not ms:
+        return []
+    fit = ms["fit"]
+    L = ["", "## With multiple scattering (the models the default fits choose)", "",
+         f"Photo fit's model: {fit['model_words']} (chosen by `fit_image`'s `model=\"auto\"` for a {fit['grid']} "
+         f"fisheye photo rendered with {fit['truth_model']['nodes']} nodes + {fit['truth_model']['multiple_scattering']},"
+         f" sun zenith 50 deg); spectrum's: {ms['mcmc']['model_words']} (`fitting.auto_model` as `fit_spectra`).", "",
+         "| forward | ms | compile s | single scattering alone ms | the field alone ms | sz50 max | sz50 rms | "
+         "sz85 max | sz85 rms |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in ms["forward"]:
+        errs = " | ".join(f"{r[k]:.2e}" if k in r else "" for k in ("sz50_dome_max", "sz50_dome_rms", "sz85_dome_max",
+                                                                   "sz85_dome_rms"))
+        ss = f"{r['single_scattering_ms']:.1f}" if "single_scattering_ms" in r else ""
+        field = f"{r['field_ms']:.1f}" if "field_ms" in r else ""
+        L.append(f"| {r['label']} ({r['model_words']}) | {r['frame_ms']:.1f} | {r['compile_s']:.1f} | {ss} | {field} | "
+                 f"{errs} |")
+    L += ["", "Errors " + _ms_reference_words(ms) + ", on the `bench_forward` direction set (no exposure factor).", ""]
+    jc = ms["jacobian"]
+    L += [f"Jacobian ({jc['rows']} rows x {jc['channels']} channels of the photo fit, free {', '.join(jc['free'])}, "
+          f"float64, jacfwd; the residual built from public names reproduces the fit's cost to "
+          f"{jc['replica_cost_rel_diff']:.1e}):", "", "| program | ms | compile s |", "|---|---|---|"]
+    L += [f"| {name} | {t['ms']:.1f} | {t['compile_s']:.1f} |" for name, t in jc["times"].items()]
+    w, f = fit["warm"], fit["first_call"]
+    L += ["", "| fit_image call | wall s | fit's own wall_time_s | steps | outer iterations | expansions | AOD(550) | v | "
+          "status |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in (("first (compiles)", f), ("second (after compile)", w)):
+        L.append(f"| {name} | {r['wall_s']:.2f} | {r['fit_wall_time_s']:.2f} | {r['steps']} | {r['outer_iterations']} | "
+                 f"{r['expansions']} | {r['aod550']:.4f} | {r['v']:.3f} | {r['status']} |")
+    L += ["", f"Truth AOD(550) {fit['truth']['aod550']}, v {fit['truth']['v']}."]
+    mc = ms["mcmc"]
+    rates = "; ".join(f"{label.replace('_', ' ')}: " + ", ".join(f"{k.replace('_', ' ')} {v:.3g}" for k, v in r.items())
+                      for label, r in mc["evals_per_s"].items())
+    L += ["", f"MCMC log-prob evaluations/s ({mc['model_words']}, jit+vmap): {rates}."]
+    return L
 
 
 def main(argv=None):
