@@ -111,7 +111,9 @@ def photo_fit(n: int) -> tuple[dict, object]:
             aj.persistent_call = real
     model = res.fit_args.model
     first, warm = rows
-    out = dict(grid=f"{n}x{n}", camera="fisheye-equidistant", pixels=int(res.fit_args.obs.view_dirs.shape[0]),
+    obs = res.fit_args.obs
+    out = dict(grid=f"{n}x{n}", camera="fisheye-equidistant", pixels=int(np.asarray(obs.weight).any(axis=1).sum()),
+               rows=int(obs.view_dirs.shape[0]),
                free=list(res.free), truth=dict(aod550=AOD550, v=V), truth_model=TRUTH_MODEL.describe(),
                model=model.describe(), model_words=describe(model), first_call=first, warm=warm,
                rel_error=dict(aod550=abs(warm["aod550"] / AOD550 - 1), v=abs(warm["v"] / V - 1)))
@@ -334,14 +336,34 @@ def mcmc_rows(quick: bool) -> dict:
     return out
 
 
+def _section(out: dict, name: str, fn):
+    """``out[name] = fn()``; a failure is recorded (``{"error": ...}``) so that run_all keeps the other results."""
+    try:
+        out[name] = fn()
+    except Exception as e:  # noqa: BLE001 - any failure of one section; the others still run
+        out[name] = {"error": f"{type(e).__name__}: {e}"[:400]}
+        print(f"  ms {name}: FAILED {out[name]['error']}", flush=True)
+    return out[name]
+
+
 def run(quick: bool = False) -> dict:
-    with jax.enable_x64(True):
-        fit, res = photo_fit(32 if quick else 128)
-    fit_model = res.fit_args.model
     ref_nodes = (128, 64) if quick else (256, 128)
-    out = dict(fit=fit, reference=dict(nodes=ref_nodes[0], sun_nodes=ref_nodes[1], multiple_scattering=aj.MS_REFERENCE,
-                                       polarization=aj.POLARIZATION_REFERENCE))
-    out["forward"] = forward_rows(fit_model, np.asarray(res.fit_args.obs.view_dirs), quick)
-    out["jacobian"] = jacobian_rows(res)
-    out["mcmc"] = mcmc_rows(quick)
+    out = dict(reference=dict(nodes=ref_nodes[0], sun_nodes=ref_nodes[1], multiple_scattering=aj.MS_REFERENCE,
+                              polarization=aj.POLARIZATION_REFERENCE))
+    fitted = {}
+
+    def fit():
+        with jax.enable_x64(True):
+            row, fitted["res"] = photo_fit(32 if quick else 128)
+        return row
+
+    _section(out, "fit", fit)
+    res = fitted.get("res")
+    if res is None:
+        for name in ("forward", "jacobian"):
+            out[name] = {"error": "not run: the photo fit (whose model and data it uses) failed"}
+    else:
+        _section(out, "forward", lambda: forward_rows(res.fit_args.model, np.asarray(res.fit_args.obs.view_dirs), quick))
+        _section(out, "jacobian", lambda: jacobian_rows(res))
+    _section(out, "mcmc", lambda: mcmc_rows(quick))
     return out

@@ -125,11 +125,37 @@ def ms_targets(res: dict) -> list[tuple[str, str, str, str]]:
     ms = res.get("ms")
     if not ms:
         return []
-    out = []
+    out = [(f"multiple scattering: {name}", ms[name]["error"], "error", "this section of bench_ms failed")
+           for name in ("fit", "forward", "jacobian", "mcmc") if _ms_failed(ms, name)]
     cmp = " (the single-scattering target, for comparison)"
+    if not _ms_failed(ms, "forward", missing=True):
+        out += _ms_forward_targets(ms, cmp)
+    if not _ms_failed(ms, "jacobian", missing=True):
+        out.append(_ms_jacobian_target(ms["jacobian"], cmp))
+    if not _ms_failed(ms, "fit", missing=True):
+        out.append(_ms_fit_target(ms["fit"], res.get("fitting")))
+    if not _ms_failed(ms, "mcmc", missing=True):
+        mc = ms["mcmc"]
+        r = max(mc["evals_per_s"]["multiple_scattering"].values())
+        r_ss = max(mc["evals_per_s"]["single_scattering"].values())
+        out.append((f"multiple scattering: >= {LOGPROB_MIN_RATE:.0e} log-prob evals/s (200-sample spectrum)" + cmp,
+                    f"{r:.3g} /s (jit+vmap; the same model without multiple scattering {r_ss:.3g} /s)",
+                    _status(r >= LOGPROB_MIN_RATE), mc["model_words"] + " (the whole model, as sample_posterior)"))
+    return out
+
+
+def _ms_failed(ms: dict, name: str, missing: bool = False) -> bool:
+    """Whether ``bench_ms``'s section ``name`` recorded an error (or, with ``missing``, is absent)."""
+    part = ms.get(name)
+    return (part is None and missing) or (isinstance(part, dict) and "error" in part)
+
+
+def _ms_forward_targets(ms: dict, cmp: str) -> list:
+    out = []
     fw = ms["forward"][0]
     err = max(fw["sz50_dome_max"], fw["sz85_dome_max"])
-    out.append((f"multiple scattering: {fw['pixels']} RGB directions, <= {FRAME_MAX_MS:g} ms" + cmp,
+    side = int(round(fw["pixels"] ** 0.5))
+    out.append((f"multiple scattering: {side}x{side} RGB, <= 1 % max rel error, <= {FRAME_MAX_MS:g} ms" + cmp,
                 f"{fw['frame_ms']:.1f} ms (single scattering alone {fw['single_scattering_ms']:.1f} ms); max err "
                 f"{fw['sz50_dome_max']:.2%} / {fw['sz85_dome_max']:.2%} (sun zenith 50 / 85 deg)",
                 _status(fw["frame_ms"] <= FRAME_MAX_MS and err <= 0.01),
@@ -139,35 +165,32 @@ def ms_targets(res: dict) -> list[tuple[str, str, str, str]]:
         out.append(("multiple scattering: the fit's model at its pixel budget (reported)",
                     f"{fb['frame_ms']:.1f} ms ({fb['pixels']} directions, float64; the field alone "
                     f"{fb['field_ms']:.1f} ms)", "reported", fb["model_words"]))
-    jc = ms["jacobian"]
+    return out
+
+
+def _ms_jacobian_target(jc: dict, cmp: str) -> tuple:
     t = jc["times"]
     solver = t["solver residual with the expansion: value + jacfwd"]["ms"]
-    out.append((f"multiple scattering: value + Jacobian of the solver's residual <= {JACOBIAN_MAX_RATIO:g}x forward" + cmp,
-                f"x{jc['ratio_solver_jacobian_to_whole_forward']:.2f} of the whole-model forward, "
-                f"x{jc['ratio_solver_jacobian_to_solver_forward']:.2f} of its own ({solver:.1f} ms; {jc['rows']}x"
-                f"{jc['channels']}, {len(jc['free'])} params, float64)",
-                _status(jc["ratio_solver_jacobian_to_whole_forward"] <= JACOBIAN_MAX_RATIO),
-                f"the expansion update per outer step x{jc['ratio_update_to_whole_forward']:.2f}; the whole model's "
-                f"value + jacfwd x{jc['ratio_whole_jacobian_to_whole_forward']:.2f}"))
-    fit = ms["fit"]
+    return (f"multiple scattering: value + Jacobian of the solver's residual <= {JACOBIAN_MAX_RATIO:g}x forward" + cmp,
+            f"x{jc['ratio_solver_jacobian_to_whole_forward']:.2f} of the whole-model forward, "
+            f"x{jc['ratio_solver_jacobian_to_solver_forward']:.2f} of its own ({solver:.1f} ms; {jc['rows']}x"
+            f"{jc['channels']}, {len(jc['free'])} params, float64)",
+            _status(jc["ratio_solver_jacobian_to_whole_forward"] <= JACOBIAN_MAX_RATIO),
+            f"the expansion update per outer step x{jc['ratio_update_to_whole_forward']:.2f}; the whole model's "
+            f"value + jacfwd x{jc['ratio_whole_jacobian_to_whole_forward']:.2f}")
+
+
+def _ms_fit_target(fit: dict, ft) -> tuple:
     w, f = fit["warm"], fit["first_call"]
     note = ""
-    ft = res.get("fitting")
     if ft:
         note = (f"; single scattering (bench_fitting, {ft['pixels']} pixels): jax {ft['jax']['time_s']:.2f} s, "
                 f"scipy FD {ft['scipy']['time_s']:.2f} s")
-    out.append((f"multiple scattering: default fit_image of a {fit['grid']} photo (reported)",
-                f"{w['wall_s']:.2f} s after compile ({f['wall_s']:.1f} s with compile); {w['steps']} steps, "
-                f"{w['outer_iterations']} outer iterations; AOD(550) err {fit['rel_error']['aod550']:.1e}, "
-                f"v err {fit['rel_error']['v']:.1e}", "reported",
-                f"{fit['model_words']}; {fit['pixels']} pixels; model choice, solves and diagnostics counted" + note))
-    mc = ms["mcmc"]
-    r = max(mc["evals_per_s"]["multiple_scattering"].values())
-    r_ss = max(mc["evals_per_s"]["single_scattering"].values())
-    out.append((f"multiple scattering: >= {LOGPROB_MIN_RATE:.0e} log-prob evals/s (200-sample spectrum)" + cmp,
-                f"{r:.3g} /s (jit+vmap; the same model without multiple scattering {r_ss:.3g} /s)",
-                _status(r >= LOGPROB_MIN_RATE), mc["model_words"] + " (the whole model, as sample_posterior)"))
-    return out
+    return (f"multiple scattering: default fit_image of a {fit['grid']} photo (reported)",
+            f"{w['wall_s']:.2f} s after compile ({f['wall_s']:.1f} s with compile); {w['steps']} steps, "
+            f"{w['outer_iterations']} outer iterations; AOD(550) err {fit['rel_error']['aod550']:.1e}, "
+            f"v err {fit['rel_error']['v']:.1e}", "reported",
+            f"{fit['model_words']}; {fit['pixels']} pixels; model choice, solves and diagnostics counted" + note)
 
 
 def rewrite(path=None):
@@ -299,6 +322,9 @@ def ms_markdown(ms) -> list[str]:
     """The multiple-scattering section (``bench_ms``); nothing for results without it."""
     if not ms:
         return []
+    if any(_ms_failed(ms, name, missing=True) for name in ("fit", "forward", "jacobian", "mcmc")):
+        return ["", "## With multiple scattering", "", "Incomplete (see the targets table): "
+                + "; ".join(f"{k}: {v['error']}" for k, v in ms.items() if isinstance(v, dict) and "error" in v)]
     fit = ms["fit"]
     L = ["", "## With multiple scattering (the models the default fits choose)", "",
          f"Photo fit's model: {fit['model_words']} (chosen by `fit_image`'s `model=\"auto\"` for a {fit['grid']} "

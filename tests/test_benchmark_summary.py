@@ -84,3 +84,19 @@ def test_summary_from_results_without_or_with_the_new_rows(with_ms):
     md = run_all.markdown(res, META)
     assert ("## With multiple scattering" in md) == with_ms
     assert ("multiple scattering: default fit_image of a 128x128 photo" in md) == with_ms
+
+
+def test_a_failed_section_is_recorded_and_summarised(monkeypatch):
+    from benchmarks import bench_ms
+
+    def broken(n):
+        raise RuntimeError("no photo")
+
+    monkeypatch.setattr(bench_ms, "photo_fit", broken)
+    monkeypatch.setattr(bench_ms, "mcmc_rows", lambda quick: _ms_entry()["mcmc"])
+    ms = bench_ms.run(quick=True)
+    assert ms["fit"] == {"error": "RuntimeError: no photo"}
+    assert "not run" in ms["forward"]["error"] and "not run" in ms["jacobian"]["error"]
+    rows = [r for r in run_all.targets({"ms": ms}) if r[0].startswith("multiple scattering")]
+    assert [r[2] for r in rows] == ["error", "error", "error", "FAIL"]  # fit, forward, jacobian; MCMC measured
+    assert "Incomplete" in run_all.markdown({"ms": ms}, META)
