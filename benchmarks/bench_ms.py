@@ -2,7 +2,7 @@
 
 The models are the ones the fits themselves choose (``model="auto"``, ``multiple_scattering="auto"``):
 
-* photo: a 128 x 128 (``--quick``: 64 x 64) all-sky fisheye, sun zenith 50 deg, rendered with
+* photo: a 128 x 128 (``--quick``: 32 x 32) all-sky fisheye, sun zenith 50 deg, rendered with
   ``Model(nodes=8, multiple_scattering="sos", spectral="linear-srgb", solar="astm-g173")`` (AOD(550)
   0.15, v 3.3, 1 % noise, exposure 25) and fitted with a default ``fitting.fit_image`` (its pixel budget
   of 4096 directions, exposure profiled out). Its chosen model (``result.fit_args.model``) is the model

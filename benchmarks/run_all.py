@@ -361,7 +361,8 @@ def ms_markdown(ms) -> list[str]:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer configurations and sizes (~3 min)")
+    ap.add_argument("--quick", action="store_true", help="fewer configurations and sizes (the multiple-scattering "
+                    "rows of bench_ms add ~9 min on 2 cores: their compiles dominate)")
     ap.add_argument("--only", default=",".join(ORDER), help="comma-separated subset of " + ",".join(ORDER))
     args = ap.parse_args(argv)
     import importlib
@@ -373,7 +374,10 @@ def main(argv=None):
 
     RESULTS.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    meta = dict(machine=machine_info(), command="python -m benchmarks.run_all" + (" --quick" if args.quick else ""),
+    command = "python -m benchmarks.run_all" + (" --quick" if args.quick else "")
+    if args.only != ",".join(ORDER):
+        command += f" --only {args.only}"
+    meta = dict(machine=machine_info(), command=command,
                 date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), quick=args.quick)
     res = {}
     for name in [n for n in ORDER if n in args.only.split(",")]:
