@@ -62,7 +62,7 @@ def _camera(n: int) -> dict:
 
 
 def write_photo(folder: pathlib.Path, n: int):
-    """The synthetic photo and its scene: (image path, ``fitting.Scene``, truth (AOD(550), v))."""
+    """The synthetic photo (EXR in ``folder``) and its scene: (image path, ``fitting.Scene``)."""
     c = AOD550 / float(fitting.aod_per_unit_c(V, aj.Params().K))
     cam = aj.camera_from_dict(_camera(n))
     sun = aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH)
