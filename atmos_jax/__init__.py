@@ -39,7 +39,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_integrate": ("inscattering_constant_density", "inscattering_plane_parallel_layers", "inscattering_quadrature", "inscattering_spherical", "radiance_along_ray", "sky_radiance_from_inscattering",),
     "_view_nodes": ("view_nodes", "ViewNodes",),
     "_model": ("Model",),
-    "_sky": ("multiple_scattering_scans", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",),
+    "_sky": ("multiple_scattering_scans", "sky_radiance", "sky_radiance_scans", "sky_spectral_radiance", "transmittance",
+             "solve_multiple_scattering", "multiple_scattering_at"),
     "_optical": ("chapman_function", "erfcx", "extinction", "optical_length", "optical_length_to_top_quadrature", "optical_length_to_top_spherical", "optical_mass",),
     "_params": ("aerosol_optical_depth", "angstrom_exponent", "check_asymmetry", "G_MAX", "G_MIN", "PARAMETER_NAMES",
                 "Params", "rayleigh_optical_depth", "turbidity", "junge_angstrom_exponent", "standard_pressure_hpa", "pressure_factor",
@@ -91,6 +92,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._view_nodes import view_nodes, ViewNodes  # noqa: F401
     from ._model import Model  # noqa: F401
     from ._sky import multiple_scattering_scans, sky_radiance, sky_radiance_scans, sky_spectral_radiance, transmittance  # noqa: F401
+    from ._sky import multiple_scattering_at, solve_multiple_scattering  # noqa: F401
     from ._optical import chapman_function, erfcx, extinction, optical_length, optical_length_to_top_quadrature, optical_length_to_top_spherical, optical_mass  # noqa: F401
     from ._params import (aerosol_optical_depth, angstrom_exponent, check_asymmetry, G_MAX, G_MIN,  # noqa: F401
                           PARAMETER_NAMES, Params, rayleigh_optical_depth, turbidity, junge_angstrom_exponent, standard_pressure_hpa,

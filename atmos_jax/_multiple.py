@@ -14,6 +14,7 @@ here, with zero derivative outside).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -25,10 +26,11 @@ from ._optical import chapman_function
 from ._params import G_MAX, G_MIN
 from ._mie import mie_legendre_moments
 from ._phase import cornette_shanks_phase
-from ._sos import diffuse_radiance_layered
+from ._sos import DiffuseField, diffuse_field_layered, diffuse_radiance_from_field
 from ._sos_tables import atmosphere_layers, sos_config
 
-__all__ = ["multiple_scattering_radiance"]
+__all__ = ["multiple_scattering_radiance", "MultipleScatteringField", "multiple_scattering_field",
+           "multiple_scattering_from_field"]
 
 
 def _aerosol_moments(params, model, n_terms: int, dtype):
@@ -83,8 +85,30 @@ def multiple_scattering_radiance(
         >>> L.shape
         (3,)
     """
+    field = multiple_scattering_field(mu_sun, params, model, wavelength_m, jnp.result_type(mu_view.dtype, float))
+    return multiple_scattering_from_field(field, mu_view, cos_theta, model)
+
+
+class MultipleScatteringField(eqx.Module):
+    """The multiple-scattered sky of one sun, solved once, to evaluate at any number of views.
+
+    Attributes:
+        diffuse: the SOS solution (``atmos_jax._sos.DiffuseField``, per band).
+        mu_sun: the sun zenith cosine (clipped to [-1, 1]).
+        factor: (B,) what multiplies the diffuse radiance: the below-horizon fade of the sun and the
+            sun-path ozone transmittance.
+    """
+
+    diffuse: DiffuseField
+    mu_sun: Float[Array, ""]
+    factor: Float[Array, " B"]
+
+
+def multiple_scattering_field(mu_sun, params, model, wavelength_m, dtype=None) -> MultipleScatteringField:
+    """The SOS solve of :func:`multiple_scattering_radiance` for one sun (``mu_sun``: zenith cosine;
+    ``wavelength_m``: band wavelengths, m; ``dtype``: the float type, default that of ``wavelength_m``)."""
     cfg = sos_config(model.multiple_scattering)
-    dtype = jnp.result_type(mu_view.dtype, float)
+    dtype = jnp.result_type(wavelength_m.dtype if dtype is None else dtype, float)
     sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
     h_r, h_a = params.rayleigh_scale_height, params.aerosol_scale_height
     tr, ta, z = atmosphere_layers(ext_r * h_r, ext_m * h_a, h_r, h_a, cfg.n_layers)
@@ -94,20 +118,27 @@ def multiple_scattering_radiance(
         gamma = jnp.asarray(0.0, dtype)
     else:
         gamma = params.p_n / (2.0 - params.p_n)
-    mu_sun = jnp.clip(mu_sun, -1.0, 1.0)
+    mu_sun = jnp.clip(jnp.asarray(mu_sun, dtype), -1.0, 1.0)
     am_r = _beam_air_mass(mu_sun, z, h_r, model.geometry)[None]
     am_a = _beam_air_mass(mu_sun, z, h_a, model.geometry)[None]
-    sin_view = safe_sqrt(1.0 - mu_view * mu_view)
-    sin_sun = safe_sqrt(1.0 - mu_sun * mu_sun)
-    cos_raz = jnp.clip(safe_div(cos_theta - mu_view * mu_sun, sin_view * sin_sun, 1.0), -1.0, 1.0)
-    out = diffuse_radiance_layered(
-        tr, ta, params.aerosol_ssa, chi, jnp.maximum(mu_sun, 0.0), mu_view, cos_raz, params.ground_albedo, cfg, gamma,
-        am_r, am_a, polarization=model.polarization,
-    )
+    diffuse = diffuse_field_layered(tr, ta, params.aerosol_ssa, chi, jnp.maximum(mu_sun, 0.0), params.ground_albedo,
+                                    cfg, gamma, am_r, am_a, polarization=model.polarization)
     fade = jnp.clip(1.0 + mu_sun / 0.02, 0.0, 1.0)  # sun below the horizon: fade to 0 at mu_sun = -0.02
     if model.geometry == "plane-parallel":
         fade = jnp.where(mu_sun > 0.0, 1.0, 0.0)
+    factor = jnp.broadcast_to(fade, wavelength_m.shape).astype(diffuse.modes.dtype)
     tau_o3 = ozone_tau(params, model, dtype)
     if tau_o3 is not None:
-        out = out * jnp.exp(-tau_o3 * ozone_air_mass(mu_sun, model.geometry))
-    return out * fade
+        factor = factor * jnp.exp(-tau_o3 * ozone_air_mass(mu_sun, model.geometry))
+    return MultipleScatteringField(diffuse=diffuse, mu_sun=mu_sun, factor=factor)
+
+
+def multiple_scattering_from_field(field: MultipleScatteringField, mu_view, cos_theta, model) -> Float[Array, "P B"]:
+    """:class:`MultipleScatteringField` at views (``mu_view``: zenith cosines; ``cos_theta``: ``view . sun``):
+    (P, B) as :func:`multiple_scattering_radiance`."""
+    cfg = sos_config(model.multiple_scattering)
+    mu_sun = field.mu_sun
+    sin_view = safe_sqrt(1.0 - mu_view * mu_view)
+    sin_sun = safe_sqrt(1.0 - mu_sun * mu_sun)
+    cos_raz = jnp.clip(safe_div(cos_theta - mu_view * mu_sun, sin_view * sin_sun, 1.0), -1.0, 1.0)
+    return diffuse_radiance_from_field(field.diffuse, mu_view, cos_raz, cfg) * field.factor

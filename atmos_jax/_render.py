@@ -34,7 +34,7 @@ from jaxtyping import Array, Float
 from ._constants import HORIZON_TOLERANCE
 from ._export_cache import persistent_call
 from ._numerics import float_array
-from ._sky import sky_radiance
+from ._sky import multiple_scattering_at, sky_radiance, solve_multiple_scattering
 
 __all__ = ["render", "render_directions"]
 
@@ -83,10 +83,26 @@ def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, 
     return jax.lax.cond(jnp.any(lit), compute, lambda: dark)
 
 
+
+def _with_one_field(radiance_fn, sun_dir, params, model, skip_dark: bool):
+    """The package's ``sky_radiance`` with multiple scattering: its field solved ONCE here (outside the chunk
+    loop) and evaluated per chunk; anything else unchanged."""
+    if not skip_dark or model.multiple_scattering == "none":
+        return radiance_fn
+    field = solve_multiple_scattering(sun_dir, params, model)
+    single = model.replace(multiple_scattering="none")
+
+    def radiance(view_dirs, sun, p, m):
+        return sky_radiance(view_dirs, sun, p, single) + multiple_scattering_at(view_dirs, sun, field, m)
+
+    return radiance
+
+
 @eqx.filter_jit
 def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn, skip_dark):
     width, height = camera.width, camera.height
     dtype = jnp.result_type(camera.dtype, sun_dir)
+    radiance_fn = _with_one_field(radiance_fn, jnp.asarray(sun_dir, dtype), params, model, skip_dark)
 
     def render_chunk(flat_index):
         rows = (flat_index // width).astype(dtype) + 0.5
@@ -154,6 +170,8 @@ def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radi
     batch_shape = view_dirs.shape[:-1]
     flat_dirs = view_dirs.reshape(-1, 3)
     n = flat_dirs.shape[0]
+    radiance_fn = _with_one_field(radiance_fn, jnp.asarray(sun_dir, float_array(view_dirs).dtype), params, model,
+                                  skip_dark and n > 0)
     if n == 0:
         probe = radiance_fn(jnp.zeros((1, 3), view_dirs.dtype).at[:, 2].set(1.0), sun_dir, params, model)
         return jnp.zeros(batch_shape + probe.shape[1:], probe.dtype)

@@ -17,12 +17,14 @@ from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass,
 from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, HORIZON_TOLERANCE
 from ._integrate import inscattering_plane_parallel_layers, inscattering_quadrature, inscattering_spherical
 from ._model import Model
-from ._multiple import multiple_scattering_radiance
+from ._multiple import (MultipleScatteringField, multiple_scattering_field, multiple_scattering_from_field,
+                        multiple_scattering_radiance)
 from ._numerics import float_array
 from ._optical import optical_length_to_top_plane_parallel, optical_length_to_top_quadrature, optical_length_to_top_spherical
 from ._params import Params
 
-__all__ = ["sky_radiance", "sky_radiance_scans", "multiple_scattering_scans", "sky_spectral_radiance", "transmittance"]
+__all__ = ["sky_radiance", "sky_radiance_scans", "multiple_scattering_scans", "sky_spectral_radiance", "transmittance",
+           "solve_multiple_scattering", "multiple_scattering_at"]
 
 
 def sky_spectral_radiance(
@@ -204,6 +206,28 @@ def multiple_scattering_scans(
 
     ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
     return to_channels(ms[jnp.asarray(sun_index), jnp.arange(v.shape[0])], model)
+
+
+
+def solve_multiple_scattering(sun_dir: Float[ArrayLike, "3"], params: Params, model: Model,
+                              dtype=None) -> MultipleScatteringField:
+    """The multiple-scattering field of one sun, solved once (``atmos_jax._multiple``'s SOS), to evaluate at
+    any number of view directions with :func:`multiple_scattering_at` (what chunked renders do: one
+    solve per frame, not per chunk). ``dtype``: the float type (default that of ``sun_dir``)."""
+    sun_dir = float_array(sun_dir) if dtype is None else jnp.asarray(sun_dir, dtype)
+    wavelength_m = band_wavelengths_m(model, sun_dir.dtype)
+    return multiple_scattering_field(sun_dir[2], params.astype(sun_dir.dtype), model, wavelength_m)
+
+
+def multiple_scattering_at(view_dirs: Float[ArrayLike, "P 3"], sun_dir: Float[ArrayLike, "3"],
+                           field: MultipleScatteringField, model: Model) -> Float[Array, "P C"]:
+    """The multiple-scattered sky of ``field`` (:func:`solve_multiple_scattering` for ``sun_dir``) at
+    ``view_dirs``, in output channels (units of :func:`sky_radiance`): with the single-scattered
+    ``sky_radiance(..., model.replace(multiple_scattering="none"))`` it adds up to ``sky_radiance(..., model)``."""
+    v = float_array(view_dirs)
+    sun_dir = jnp.asarray(sun_dir, v.dtype)
+    cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+    return to_channels(multiple_scattering_from_field(field, v[:, 2], cos_t, model).astype(v.dtype), model)
 
 
 def transmittance(

@@ -78,6 +78,7 @@ Example:
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -88,7 +89,8 @@ from ._sos_tables import MS_CONFIGS, SOSConfig, norm_legendre_jnp, sos_tables
 from ._sos_vector import (polarized_kernels, polarized_level_sources, polarized_sun_source,
                           rayleigh_depolarization_ratio)
 
-__all__ = ["diffuse_radiance_layered", "diffuse_radiance_homogeneous"]
+__all__ = ["diffuse_radiance_layered", "diffuse_radiance_homogeneous", "DiffuseField", "diffuse_field_layered",
+           "diffuse_radiance_from_field"]
 
 
 def _h_exp(a, b):
@@ -311,6 +313,39 @@ def diffuse_radiance_layered(
         >>> L.shape
         (1, 1)
     """
+    field = diffuse_field_layered(tau_r, tau_a, ssa_a, chi_a, mu0, albedo, config, rayleigh_gamma, airmass_r, airmass_a,
+                                  polarization)
+    return diffuse_radiance_from_field(field, mu_v, cos_raz, config)
+
+
+class DiffuseField(eqx.Module):
+    """The SOS solution for one sun, before it is evaluated at view directions.
+
+    Attributes:
+        modes: (B, M, O) the Fourier azimuth modes of the ground-level diffuse radiance (orders >= 2 and
+            ground-reflected, 1/sr per unit normal irradiance) on the ``n_out`` fixed view elevations.
+        tau_total: (B,) the delta-M scaled column optical depth (the horizon factor of the interpolation).
+    """
+
+    modes: Float[Array, "B M O"]
+    tau_total: Float[Array, " B"]
+
+
+def diffuse_field_layered(
+    tau_r: Float[ArrayLike, "B n"],
+    tau_a: Float[ArrayLike, "B n"],
+    ssa_a: Float[ArrayLike, "B"],
+    chi_a: Float[ArrayLike, "B L1"],
+    mu0: Float[ArrayLike, ""],
+    albedo: Float[ArrayLike, ""] = 0.0,
+    config: SOSConfig = MS_CONFIGS["sos"],
+    rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
+    airmass_r: Float[ArrayLike, "B n1"] | None = None,
+    airmass_a: Float[ArrayLike, "B n1"] | None = None,
+    polarization: str = "none",
+) -> DiffuseField:
+    """The SOS solve of :func:`diffuse_radiance_layered` (same arguments but the views): a
+    :class:`DiffuseField` to evaluate at any number of views with :func:`diffuse_radiance_from_field`."""
     tau_r = jnp.asarray(tau_r)
     dtype = jnp.result_type(tau_r.dtype, float)
     tau_r = tau_r.astype(dtype)
@@ -334,8 +369,16 @@ def diffuse_radiance_layered(
     if polarization == "rayleigh":
         pol = rayleigh_depolarization_ratio(jnp.asarray(rayleigh_gamma, dtype)) * safe_div(tau_r, dtau, 0.0)
     Im = _sos_ground(dtau, Y, slant, jnp.clip(mu0, -1.0, 1.0), jnp.asarray(albedo, dtype), config, pol)
+    return DiffuseField(modes=Im, tau_total=jnp.sum(dtau, axis=1))
+
+
+def diffuse_radiance_from_field(field: DiffuseField, mu_v: Float[ArrayLike, " P"], cos_raz: Float[ArrayLike, " P"],
+                                config: SOSConfig = MS_CONFIGS["sos"]) -> Float[Array, "P B"]:
+    """:class:`DiffuseField` at views (``mu_v`` view zenith cosines, ``cos_raz`` cosines of view minus sun
+    azimuth): (P, B) in 1/sr per unit normal irradiance, 0 below the horizon, >= 0."""
+    dtype = field.modes.dtype
     mu_v = jnp.asarray(mu_v, dtype)
-    out = _to_directions(Im, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config, jnp.sum(dtau, axis=1))
+    out = _to_directions(field.modes, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config, field.tau_total)
     return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
 
 

@@ -144,3 +144,50 @@ def test_chunks_below_the_horizon_are_skipped_with_the_same_result_and_gradient(
     g2 = jax.grad(lambda q: jnp.sum(render(cam, sun, q, model, chunk_pixels=16, radiance_fn=sky_radiance)))(p)
     np.testing.assert_allclose(float(g1.c), float(g2.c), rtol=1e-12)
     assert float(g1.c) != 0
+
+
+def test_multiple_scattering_render_solves_the_field_once_and_equals_the_model():
+    """With multiple scattering, a chunked render solves the SOS field once per frame (outside the chunk loop)
+    and gives sky_radiance's values (a plane-parallel model: the chunks change nothing else)."""
+    import atmos_jax as aj
+
+    model = aj.Model(geometry="plane-parallel", nodes=2, multiple_scattering="sos:2,4,2,4")
+    sun = aj.sun_direction(50.0, 135.0)
+    p = aj.Params(ground_albedo=0.2)
+    rng = np.random.default_rng(0)
+    d = rng.standard_normal((300, 3))
+    d[:, 2] = np.abs(d[:, 2]) - 0.1  # a few below the horizon
+    d = jnp.asarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+    ref = eqx.filter_jit(aj.sky_radiance)(d, sun, p, model)
+    np.testing.assert_allclose(render_directions(d, sun, p, model, chunk_pixels=64), ref, rtol=1e-12, atol=1e-14)
+    # the field alone, evaluated from one solve, is the model's multiple-scattered part
+    parts = eqx.filter_jit(lambda: aj.sky_radiance(d, sun, p, model.replace(multiple_scattering="none"))
+                           + aj.multiple_scattering_at(d, sun, aj.solve_multiple_scattering(sun, p, model), model))
+    np.testing.assert_allclose(parts(), ref, rtol=1e-12, atol=1e-14)
+    # one SOS solve per frame: the chunk loop (a scan of length 5 = ceil(300 / 64)) holds no loop of its own,
+    # the SOS order series (a scan) runs outside it
+    jaxpr = jax.make_jaxpr(lambda pp: render_directions(d, sun, pp, model, chunk_pixels=64))(p)
+    chunk_loops = [e for e in _equations(jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
+    assert len(chunk_loops) == 1
+    loops = lambda js: sum(e.primitive.name in ("scan", "while") for e in js)  # noqa: E731
+    # the chunk loop's body holds as many loops as that of the single-scattering render: none from the SOS
+    single_jaxpr = jax.make_jaxpr(lambda pp: render_directions(d, sun, pp, model.replace(multiple_scattering="none"),
+                                                               chunk_pixels=64))(p)
+    single_loops = [e for e in _equations(single_jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
+    assert loops(_equations(chunk_loops[0].params["jaxpr"].jaxpr)) == loops(_equations(single_loops[0].params["jaxpr"].jaxpr))
+    assert loops(_equations(jaxpr.jaxpr)) > loops(_equations(single_jaxpr.jaxpr))  # the SOS loop, outside the chunks
+
+
+def _equations(jaxpr):
+    """Every equation of a jaxpr and of the jaxprs nested in its equations' parameters."""
+    out = []
+    for e in jaxpr.eqns:
+        out.append(e)
+        for v in e.params.values():
+            for sub in (v if isinstance(v, (tuple, list)) else [v]):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None and hasattr(inner, "eqns"):
+                    out += _equations(inner)
+                elif hasattr(sub, "eqns"):
+                    out += _equations(sub)
+    return out
