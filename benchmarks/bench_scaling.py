@@ -1,8 +1,11 @@
 """Time and peak memory against pixel count (64^2 ... 2048^2, 4096x2048 panorama) and node count.
 
-Each size runs in its own subprocess; peak memory is the resident-set high-water mark
-(``resource.getrusage(RUSAGE_SELF).ru_maxrss``) after the render minus that after importing and
-building the inputs (XLA allocations are invisible to tracemalloc).
+Each size runs in its own subprocess; peak memory is the subprocess's resident-set high-water mark
+(``VmHWM`` of ``/proc/self/status``, which starts afresh with the subprocess's own address space;
+``getrusage``'s ``ru_maxrss`` is not used where ``/proc`` exists: Linux carries it over from the
+parent through fork and exec, so it reported the benchmark runner's own peak) after the render,
+and that minus the mark after importing and building the inputs (XLA allocations are invisible to
+tracemalloc).
 """
 
 from __future__ import annotations
@@ -21,13 +24,19 @@ cam = EquirectangularCamera(W, H)
 sun = jnp.asarray(aj.sun_direction(50.0, 135.0), jnp.float32)
 p = aj.Params.from_turbidity(3.0).astype(jnp.float32)
 m = aj.Model(nodes=nodes, geometry=geometry)
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+def high_water_kb():
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM:"))
+    except (OSError, StopIteration):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = high_water_kb()
 t0 = time.perf_counter(); render(cam, sun, p, m, chunk_pixels=16384).block_until_ready(); first = time.perf_counter() - t0
 ts = []
 for _ in range(3):
     t0 = time.perf_counter(); render(cam, sun, p, m, chunk_pixels=16384).block_until_ready(); ts.append(time.perf_counter() - t0)
 ts.sort()
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = high_water_kb()
 print(json.dumps(dict(width=W, height=H, pixels=W * H, nodes=nodes, geometry=geometry, time_ms=ts[1] * 1e3,
                       compile_s=first - ts[1], peak_rss_delta_mb=(peak - base) / 1024.0, peak_rss_mb=peak / 1024.0)))
 """

@@ -95,9 +95,9 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
                     "pass" if s is not None and 0.8 <= s <= 1.2 else "FAIL", ">= 256^2"))
         pano = _row(sc["pixels"], width=4096, height=2048)
         if pano and "peak_rss_delta_mb" in pano:
-            out.append(("4096x2048 panorama within 2 GB", f"{pano['peak_rss_mb']:.0f} MB peak RSS of the whole "
-                        f"process ({pano['time_ms'] / 1e3:.1f} s)", "pass" if pano["peak_rss_mb"] <= 2048 else "FAIL",
-                        "the same peak at 64^2: set by imports/compilation, not by the image (chunked render)"))
+            out.append(("4096x2048 panorama within 2 GB", f"{pano['peak_rss_mb']:.0f} MB peak RSS of the render's "
+                        f"subprocess ({pano['time_ms'] / 1e3:.1f} s)", "pass" if pano["peak_rss_mb"] <= 2048 else "FAIL",
+                        _peak_note(sc["pixels"])))
         else:
             out.append(("4096x2048 panorama within 2 GB", "not run (--quick)", "n/a", ""))
     gp = res.get("gpu")
@@ -193,6 +193,14 @@ def _ms_fit_target(fit: dict, ft) -> tuple:
             f"{fit['model_words']}; {fit['pixels']} pixels; model choice, solves and diagnostics counted" + note)
 
 
+def _peak_note(rows) -> str:
+    small = _row(rows, width=64, height=64)
+    if not small or "peak_rss_mb" not in small:
+        return "the render is chunked"
+    return (f"the subprocess's own high-water mark; {small['peak_rss_mb']:.0f} MB at 64^2 (imports and compilation); "
+            "the render is chunked")
+
+
 def rewrite(path=None):
     """Regenerate summary.md and the plots from a saved ``benchmarks.json``."""
     path = pathlib.Path(path or RESULTS / "benchmarks.json")
@@ -254,7 +262,11 @@ def markdown(res: dict, meta: dict) -> str:
     L += [f"Machine: {m['cpu']}, {m['cores']} cores, {m['device']}; jax {m['jax']}, Python {m['python']}; "
           f"XLA_FLAGS=`{m['xla_flags']}`; load average at start {m['load_average_at_start']} "
           "(the machine was shared with other jobs: times are upper bounds).", "",
-          f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s, {meta['date']}).", ""]
+          f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s, {meta['date']})."]
+    for r in meta.get("reruns", []):
+        L.append(f"Rerun and merged: {', '.join(r['sections'])} (`{r['command']}`, {r['wall_s']:.0f} s, {r['date']}; "
+                 f"load average at start {r.get('load_average')}).")
+    L.append("")
     L += ["## Targets", "", "| target | measured | status | note |", "|---|---|---|---|"]
     L += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in targets(res)]
     fw = res.get("forward")
@@ -364,6 +376,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer configurations and sizes (the multiple-scattering "
                     "rows of bench_ms add ~9 min on 2 cores: their compiles dominate)")
     ap.add_argument("--only", default=",".join(ORDER), help="comma-separated subset of " + ",".join(ORDER))
+    ap.add_argument("--merge", action="store_true", help="replace only the sections run in the existing "
+                    "benchmarks.json (the others and their metadata kept; the summary says which were rerun)")
     args = ap.parse_args(argv)
     import importlib
 
@@ -387,6 +401,13 @@ def main(argv=None):
         res[name]["wall_s"] = time.time() - t1
     meta["wall_s"] = time.time() - t0
     suffix = "_quick" if args.quick else ""
+    if args.merge and (RESULTS / f"benchmarks{suffix}.json").is_file():
+        old = json.loads((RESULTS / f"benchmarks{suffix}.json").read_text())
+        reruns = list(old["meta"].get("reruns", [])) + [dict(sections=sorted(res), command=command + " --merge",
+                                                            date=meta["date"], wall_s=meta["wall_s"],
+                                                            load_average=meta["machine"].get("load_average_at_start"))]
+        res = {**old["results"], **res}
+        meta = dict(old["meta"], reruns=reruns)
     (RESULTS / f"benchmarks{suffix}.json").write_text(json.dumps(dict(meta=meta, results=res), indent=1, default=str))
     plots(res)
     md = markdown(res, meta)
