@@ -14,13 +14,17 @@ model): 20-33 steps where the optimum was reached in 4-5, each step a residual a
 Jacobian.
 
 :class:`LevenbergMarquardt` is optimistix's solver (same descent, trust region, Cauchy
-test) with one more way to stop: after a REJECTED step, when the step it proposes next
-would change chi^2 (= 2 x loss) by less than ``stall_chi2`` to first order,
-``|J delta|^2 < stall_chi2`` (J at the last accepted point), the solve ends there with
-``RESULTS.successful``: the proposal is far below the statistical resolution (1e-6 in
-chi^2 is a step of 1e-3 standard errors) and the loss can no longer tell it apart from
-rounding. The test is scale-free (chi^2 units, whatever the parameters' coordinates)
-and costs one Jacobian-vector product, taken only after a rejection.
+test) with one more way to stop: after a REJECTED step, when the Gauss-Newton decrement at
+the last accepted point is below ``stall_chi2``, the solve ends there with
+``RESULTS.successful``. The decrement is the chi^2 (= 2 x loss) the UNDAMPED Gauss-Newton
+step would gain to first order, ``|J delta|^2`` with ``delta`` the least-squares solution
+of ``J delta = -r`` (equivalently ``g^T (J^T J)^-1 g``, ``g = J^T r``): no step of any
+length gains more in the linear model. Below 1e-6 the point is stationary to 1e-3
+standard errors (the decrement is the squared Mahalanobis length of the step), whatever
+the parameters' coordinates, and the loss can no longer tell further steps from
+rounding. The undamped step is used, not the damped proposal, so that steps shortened by
+a grown damping (a curved valley, far from the optimum) never stop the solve. The test
+materialises the (M, n) Jacobian and solves it by QR, only after a rejection.
 
 Example:
     >>> solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8)                      # doctest: +SKIP
@@ -43,8 +47,8 @@ STALL_CHI2 = 1e-6
 
 
 class LevenbergMarquardt(optx.AbstractGaussNewton):
-    """``optimistix.LevenbergMarquardt`` that also stops when, after a rejected step, its next step would
-    change chi^2 by less than ``stall_chi2`` (first order); see the module docstring."""
+    """``optimistix.LevenbergMarquardt`` that also stops when, after a rejected step, the undamped Gauss-Newton
+    step would gain less than ``stall_chi2`` in chi^2 (first order); see the module docstring."""
 
     rtol: float
     atol: float
@@ -68,10 +72,15 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
         done, result = super().terminate(fn, y, args, options, state, tags)
         rejected = state.num_steps_since_acceptance > 0
 
-        def chi2_change(_):
-            step = jax.tree_util.tree_map(lambda a, b: a - b, state.y_eval, y)
-            jd = state.f_info.jac.mv(step)
+        def gauss_newton_decrement(_):
+            # the undamped Gauss-Newton step at the last accepted point and the chi^2 it would gain there
+            # (first order): |J delta|^2 with J delta the projection of -r on J's column space
+            jac, r = state.f_info.jac, state.f_info.residual
+            neg_r = jax.tree_util.tree_map(lambda x: -x, r)
+            delta = lx.linear_solve(jac, neg_r, lx.QR(), throw=False).value
+            jd = jac.mv(delta)
             return sum(jnp.sum(x * x) for x in jax.tree_util.tree_leaves(jd))
 
-        change = jax.lax.cond(rejected, chi2_change, lambda _: jnp.asarray(jnp.inf, jnp.result_type(float)), None)
-        return done | (rejected & (change < self.stall_chi2)), result
+        gain = jax.lax.cond(rejected, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, jnp.result_type(float)),
+                            None)
+        return done | (rejected & (gain < self.stall_chi2)), result
