@@ -83,11 +83,10 @@ def _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, seen, 
     return jax.lax.cond(jnp.any(lit), compute, lambda: dark)
 
 
-
-def _with_one_field(radiance_fn, sun_dir, params, model, skip_dark: bool):
-    """The package's ``sky_radiance`` with multiple scattering: its field solved ONCE here (outside the chunk
-    loop) and evaluated per chunk; anything else unchanged."""
-    if not skip_dark or model.multiple_scattering == "none":
+def _with_one_field(radiance_fn, sun_dir, params, model, package_model: bool):
+    """The package's ``sky_radiance`` (``package_model``) with multiple scattering: its field solved ONCE here
+    (outside the chunk loop) and evaluated per chunk; anything else unchanged."""
+    if not package_model or model.multiple_scattering == "none":
         return radiance_fn
     field = solve_multiple_scattering(sun_dir, params, model)
     single = model.replace(multiple_scattering="none")

@@ -208,13 +208,11 @@ def multiple_scattering_scans(
     return to_channels(ms[jnp.asarray(sun_index), jnp.arange(v.shape[0])], model)
 
 
-
-def solve_multiple_scattering(sun_dir: Float[ArrayLike, "3"], params: Params, model: Model,
-                              dtype=None) -> MultipleScatteringField:
+def solve_multiple_scattering(sun_dir: Float[ArrayLike, "3"], params: Params, model: Model) -> MultipleScatteringField:
     """The multiple-scattering field of one sun, solved once (``atmos_jax._multiple``'s SOS), to evaluate at
     any number of view directions with :func:`multiple_scattering_at` (what chunked renders do: one
-    solve per frame, not per chunk). ``dtype``: the float type (default that of ``sun_dir``)."""
-    sun_dir = float_array(sun_dir) if dtype is None else jnp.asarray(sun_dir, dtype)
+    solve per frame, not per chunk). In the float type of ``sun_dir``."""
+    sun_dir = float_array(sun_dir)
     wavelength_m = band_wavelengths_m(model, sun_dir.dtype)
     return multiple_scattering_field(sun_dir[2], params.astype(sun_dir.dtype), model, wavelength_m)
 

@@ -42,7 +42,7 @@ import optimistix as optx
 
 __all__ = ["LevenbergMarquardt", "STALL_CHI2"]
 
-#: a proposal after a rejected step whose first-order chi^2 change is below this ends the solve
+#: after a rejected step, a Gauss-Newton decrement (chi^2) below this ends the solve
 STALL_CHI2 = 1e-6
 
 
@@ -81,6 +81,6 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
             jd = jac.mv(delta)
             return sum(jnp.sum(x * x) for x in jax.tree_util.tree_leaves(jd))
 
-        gain = jax.lax.cond(rejected, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, jnp.result_type(float)),
-                            None)
+        dtype = jax.tree_util.tree_leaves(state.f_info.residual)[0].dtype
+        gain = jax.lax.cond(rejected, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, dtype), None)
         return done | (rejected & (gain < self.stall_chi2)), result

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._errors import InputError
-from ._radiance_units import ABSOLUTE_UNITS, NO_DATE_NOTE, distance_factor, fractional_day_of_year
+from ._radiance_units import ABSOLUTE_UNITS, distance_factor, fractional_day_of_year
 
 __all__ = ["photo_channel_scale"]
 
@@ -63,11 +63,9 @@ def photo_channel_scale(scene, n_channels: int) -> tuple[np.ndarray, list]:
                          '"space": "xyz", or fit it uncalibrated (drop "calibrated" and "radiometric_factor")')
     from atmos_jax import channel_radiance_factor
 
-    day = fractional_day_of_year(scene.time_utc)
-    dist = distance_factor(day)
+    date_notes = []
+    dist = distance_factor(fractional_day_of_year(scene.time_utc), date_notes)
     notes = [f"calibrated photo: pixel values {given} are the response-weighted mean spectral radiance "
              f"({ABSOLUTE_UNITS}); the model is scaled by the ASTM G173 irradiance weighted by each channel's "
-             f"response x Earth-Sun factor {dist:.4f}; no exposure fitted"]
-    if day is None:
-        notes.append(NO_DATE_NOTE)
+             f"response x Earth-Sun factor {dist:.4f}; no exposure fitted"] + date_notes
     return np.asarray(channel_radiance_factor(output, scene.color_camera)) * dist / factor, notes

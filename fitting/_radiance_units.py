@@ -32,12 +32,15 @@ def fractional_day_of_year(t) -> float | None:
 NO_DATE_NOTE = "no date: the Earth-Sun distance factor is taken as 1 (error up to 3.5 %)"
 
 
-def distance_factor(day_of_year: float | None) -> float:
-    """``atmos_jax.earth_sun_distance_factor`` of a (fractional) day of the year; 1 without a date
-    (the caller notes :data:`NO_DATE_NOTE`)."""
+def distance_factor(day_of_year: float | None, notes: list) -> float:
+    """``atmos_jax.earth_sun_distance_factor`` of a (fractional) day of the year; without a date 1, and
+    :data:`NO_DATE_NOTE` appended to ``notes``."""
     from atmos_jax import earth_sun_distance_factor
 
-    return 1.0 if day_of_year is None else float(earth_sun_distance_factor(day_of_year))
+    if day_of_year is None:
+        notes.append(NO_DATE_NOTE)
+        return 1.0
+    return float(earth_sun_distance_factor(day_of_year))
 
 
 def unit_scale(units: str | None, day_of_year: float | None, bandwidth_nm: float, notes: list):
@@ -45,9 +48,7 @@ def unit_scale(units: str | None, day_of_year: float | None, bandwidth_nm: float
     from atmos_jax import solar_irradiance_at
 
     if units == ABSOLUTE_UNITS:
-        esd = distance_factor(day_of_year)
-        if day_of_year is None:
-            notes.append(NO_DATE_NOTE)
+        esd = distance_factor(day_of_year, notes)
         notes.append(f"absolute radiances compared via ASTM G173 irradiance averaged over {bandwidth_nm:g} nm "
                      f"x Earth-Sun factor {esd:.4f}")
         return (lambda wl_nm: float(solar_irradiance_at((wl_nm,), bandwidth_nm)[0]) * esd), "fixed"

@@ -45,3 +45,15 @@ def noisy_sky(camera: str, seed: int, rel=0.02, exposure=25.0, aod550=0.2, v=3.3
 
 def scene(camera: str):
     return load_scene(overrides={"sun": dict(SUN), "camera": dict(CAMERAS[camera])})
+
+
+def fisheye_observation(seed: int):
+    """(Observation, ObservationInfo) of ``noisy_sky("fisheye", seed)`` at the tests' pixel budget."""
+    from fitting._observation import image_observation
+
+    sky = noisy_sky("fisheye", seed)
+    cam = aj.camera_from_dict(CAMERAS["fisheye"])
+    return image_observation(sky.pixels, np.asarray(cam.directions()),
+                             np.asarray(aj.sun_direction(SUN["zenith_deg"], SUN["azimuth_deg"])),
+                             usable=np.ones(sky.shape, bool), camera_valid=np.asarray(cam.valid_mask()),
+                             max_pixels=BUDGET)

@@ -56,18 +56,11 @@ def test_c_and_K_free_reports_degeneracy():
 
     from fitting._diagnostics import diagnose
     from fitting._least_squares import make_args
-    from fitting._observation import image_observation
     from fitting._parameters import DEFAULT_FIXED, FreeParameters
 
-    import atmos_jax as aj
+    from ._synthetic import fisheye_observation
 
-    from ._synthetic import CAMERAS
-
-    sky = noisy_sky("fisheye", 5)
-    cam = aj.camera_from_dict(CAMERAS["fisheye"])
-    obs, info = image_observation(sky.pixels, np.asarray(cam.directions()), np.asarray(aj.sun_direction(50.0, 135.0)),
-                                  usable=np.ones(sky.shape, bool), camera_valid=np.asarray(cam.valid_mask()),
-                                  max_pixels=BUDGET)
+    obs, info = fisheye_observation(5)
     fp = FreeParameters.from_names("c,K")  # two free: reuses the compiled Jacobian of the c,v fits
     args = make_args(obs, fp, fit_model(), DEFAULT_FIXED)
     theta = fp.theta_from_values({**truth_params(), "K": 0.6777})

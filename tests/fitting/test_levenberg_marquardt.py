@@ -58,18 +58,12 @@ def test_an_inexact_jacobian_stops_at_once_where_optimistix_spirals():
 
 def test_the_fit_of_a_photo_ends_at_optimistix_optimum_in_no_more_steps():
     """A photo fit (frozen-node Jacobian): the same estimates as optimistix's LM, in no more steps."""
-    import atmos_jax as aj
     from fitting._least_squares import make_args, residuals
-    from fitting._observation import image_observation
     from fitting._parameters import DEFAULT_FIXED, FreeParameters
 
-    from ._synthetic import BUDGET, CAMERAS, fit_model, noisy_sky, truth_params
+    from ._synthetic import fisheye_observation, fit_model, truth_params
 
-    sky = noisy_sky("fisheye", 5)
-    cam = aj.camera_from_dict(CAMERAS["fisheye"])
-    obs, _ = image_observation(sky.pixels, np.asarray(cam.directions()), np.asarray(aj.sun_direction(50.0, 135.0)),
-                               usable=np.ones(sky.shape, bool), camera_valid=np.asarray(cam.valid_mask()),
-                               max_pixels=BUDGET)
+    obs, _ = fisheye_observation(5)
     fp = FreeParameters.from_names("c,v")
     args = make_args(obs, fp, fit_model(), DEFAULT_FIXED)
     th0 = jnp.asarray(fp.theta_from_values({"c": 0.5 * truth_params()["c"], "v": 3.0}))
