@@ -180,6 +180,9 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azi
 #: Chebyshev points in ``q = view . sun`` per row of :func:`render_rows`.
 ROW_POINTS = 3
 
+#: Up to this many output channels :func:`render_rows` evaluates each channel on its own (Z, A) plane.
+UNROLLED_CHANNELS = 8
+
 
 @eqx.filter_jit
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
@@ -228,13 +231,27 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     coef = jnp.einsum("kl,zlc->zkc", jnp.asarray(np.linalg.inv(np.vander(y, n_points, increasing=True)), dtype),
                       both)  # (Z, k, 2C): A = sum_k coef_k cos(phi)^k
     mid = mu_v * mu_s  # q = mid + half cos(phi)
-    half = jnp.maximum(sin_v * sin_s, 1e-6)
-    q = jnp.clip(view_dirs @ sun_dir, -1.0, 1.0)  # (Z, A)
-    cphi = jnp.clip((q - mid[:, None]) / half[:, None], -1.0, 1.0)[..., None]
-    acc = coef[:, None, n_points - 1]
-    for k in range(n_points - 2, -1, -1):  # Horner in cos(phi)
-        acc = acc * cphi + coef[:, None, k]
+    inv_half = 1.0 / jnp.maximum(sin_v * sin_s, 1e-6)
+    # per pixel: elementwise products rather than a (Z, A, 3) @ (3,) dot, and every channel's Horner chain
+    # on (Z, A) planes (a channel-minor (Z, A, 2C) accumulator vectorises about 2x worse on CPU)
+    q = jnp.clip(view_dirs[..., 0] * sun_dir[0] + view_dirs[..., 1] * sun_dir[1] + view_dirs[..., 2] * sun_dir[2],
+                 -1.0, 1.0)  # (Z, A)
+    cphi = jnp.clip((q - mid[:, None]) * inv_half[:, None], -1.0, 1.0)
     pr, pm = phase_values(q.reshape(-1), params, model)
+    pr, pm = pr.reshape(q.shape), pm.reshape(q.shape)
+    above = view_dirs[..., 2] >= -HORIZON_TOLERANCE
     C = a_r.shape[-1]
-    out = pr.reshape(q.shape)[..., None] * acc[..., :C] + pm.reshape(q.shape)[..., None] * acc[..., C:]
-    return jnp.where((view_dirs[..., 2] >= -HORIZON_TOLERANCE)[..., None], out, 0.0)
+
+    def horner(j):  # the row polynomial of series j (0 <= j < 2C) at every pixel, (Z, A)
+        acc = coef[:, n_points - 1, j][:, None]
+        for k in range(n_points - 2, -1, -1):
+            acc = acc * cphi + coef[:, k, j][:, None]
+        return acc
+
+    if C <= UNROLLED_CHANNELS:
+        return jnp.stack([jnp.where(above, pr * horner(j) + pm * horner(C + j), 0.0) for j in range(C)], axis=-1)
+    acc = coef[:, None, n_points - 1]  # (Z, 1, 2C): many channels, one vectorised chain
+    for k in range(n_points - 2, -1, -1):
+        acc = acc * cphi[..., None] + coef[:, None, k]
+    out = pr[..., None] * acc[..., :C] + pm[..., None] * acc[..., C:]
+    return jnp.where(above[..., None], out, 0.0)

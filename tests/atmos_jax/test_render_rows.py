@@ -15,10 +15,13 @@ Z, A = np.meshgrid(np.deg2rad([0.0, 30.0, 59.0, 60.0, 75.0, 89.0, 90.0, 100.0]),
 GRID = jnp.asarray(np.asarray(aj.direction_from_angles(Z, A)), jnp.float32)
 
 
-def test_rows_match_the_direct_model_and_the_horizon_is_dark():
+# RGB (each channel on its own plane) and a 12-band spectrum (more than render_rows unrolls: one vectorised chain)
+@pytest.mark.parametrize("model", [aj.Model(), aj.Model(spectral="spectrum", wavelengths_nm=tuple(np.linspace(400, 700, 12)))],
+                         ids=["rgb", "spectrum-12"])
+def test_rows_match_the_direct_model_and_the_horizon_is_dark(model):
     p = aj.Params.from_turbidity(3.0).astype(jnp.float32)
-    rows = np.asarray(render_rows(GRID, SUN, p, aj.Model()))
-    direct = np.asarray(aj.render_directions(GRID, SUN, p, aj.Model(nodes=16)))
+    rows = np.asarray(render_rows(GRID, SUN, p, model))
+    direct = np.asarray(aj.render_directions(GRID, SUN, p, model.replace(nodes=16)))
     above = np.asarray(GRID[..., 2]) >= 0
     assert rows.shape == direct.shape and (rows >= 0).all()
     np.testing.assert_array_equal(rows[~above], 0.0)
