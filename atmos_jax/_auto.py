@@ -137,15 +137,19 @@ def _radiance_program(views, sun, params, model):
     return sky_radiance(views, sun, params, model)
 
 
-#: the candidates and references run once, on a few hundred values: compiling them costs far more
-#: than running them, so XLA's backend optimizations are skipped (-30-40 % compile time; the values
-#: are the same to rounding)
+#: the candidates run once, on a few hundred values: compiling them costs far more than running them,
+#: so XLA's backend optimizations are skipped (-30-40 % compile time; the values are the same to
+#: rounding). The references are the exception: their nested rules and converged solve run 2x slower
+#: unoptimised (128 directions, 16 bands, float64, quiet 2-core VM: single scattering 0.70 -> 0.35 s,
+#: multiple scattering 0.76 -> 0.34 s per call, for about 4 s more compile once per machine).
 _RUN_ONCE = {"xla_backend_optimization_level": 0}
 
 
-def _radiance(views, sun, params, model):
-    """``sky_radiance`` of one candidate, compiled once per (model, shapes) and kept across processes."""
-    return persistent_call(_radiance_program, views, sun, params, model, compiler_options=_RUN_ONCE)
+def _radiance(views, sun, params, model, optimize: bool = False):
+    """``sky_radiance`` of one candidate (``optimize``: the reference), compiled once per (model, shapes), kept
+    across processes."""
+    return persistent_call(_radiance_program, views, sun, params, model,
+                           compiler_options=None if optimize else _RUN_ONCE)
 
 
 def _errors(value, ref):
@@ -167,10 +171,10 @@ def _diffuse_program(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
     return to_channels(multiple_scattering_radiance(mu_view, cos_theta, mu_sun, params, model, wl), model)
 
 
-def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm):
+def _diffuse(mu_view, cos_theta, mu_sun, params, model, wavelengths_nm, optimize: bool = False):
     """The multiple-scattering term alone, in the model's channels (as ``sky_radiance`` adds it)."""
     return persistent_call(_diffuse_program, mu_view, cos_theta, mu_sun, params, model, tuple(wavelengths_nm),
-                           compiler_options=_RUN_ONCE)
+                           compiler_options=None if optimize else _RUN_ONCE)
 
 
 def _judged_errors(value, total, exposure_free):
@@ -192,7 +196,7 @@ def _multiple_scattering_stage(sun, views, params, base, single_ref, budget, dty
         ms_ref = np.asarray(_diffuse(jnp.asarray(mu_v), jnp.asarray(cos_t), jnp.asarray(sun[2]),
                                      params.astype(jnp.float64),
                                      base.replace(multiple_scattering=MS_REFERENCE, polarization=POLARIZATION_REFERENCE),
-                                     bands))
+                                     bands, optimize=True))
     total = single_ref + ms_ref
     tried, chosen, values = [], None, {}
     rungs = [(name, pol) for name in ladder for pol in ((base.polarization,) if name == "none" else polarizations)]
@@ -287,7 +291,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
     with jax.enable_x64(True):
         p64 = params.astype(jnp.float64)
         single_ref = np.asarray(_radiance(jnp.asarray(views, jnp.float64), jnp.asarray(sun, jnp.float64), p64,
-                                          ref_model), np.float64)
+                                          ref_model, optimize=True), np.float64)
     budget = safety * tolerance
     # with single scattering kept (nothing to choose or judge there) the whole budget is the quadrature's
     ms_budget = 0.0 if ladder == () else multiple_scattering_share * budget

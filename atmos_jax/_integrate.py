@@ -173,7 +173,19 @@ def inscattering_quadrature(
     (``(B, n, P)`` -> sum over ``n``) so XLA vectorises over pixels, not over
     the 3 bands.
     """
-    make_nodes = view_nodes if (spherical and sun_path == "quadrature") else view_nodes_node_major
+    nested = spherical and sun_path == "quadrature"
+    if nested and mu_view.shape[0] > 2 * NESTED_TILE_PIXELS:
+        # the nested rule's (P, n, n_sun) intermediates, tile by tile (each pixel's integral is its own)
+        per_pixel = (mu_view, cos_theta, phase_r, phase_m, jnp.broadcast_to(mu_sun, mu_view.shape), extra_sun_tau)
+
+        def tile(args):
+            mv, ct, pr, pm, ms, extra = args
+            return inscattering_quadrature(mv, ct, ms, pr, pm, sca_r, sca_m, ext_r, ext_m, height_r, height_m,
+                                           n_nodes=n_nodes, spherical=spherical, sun_path=sun_path, n_sun=n_sun,
+                                           extra_sun_tau=extra, differentiate_nodes=differentiate_nodes)
+
+        return _map_pixel_tiles(tile, per_pixel, NESTED_TILE_PIXELS)
+    make_nodes = view_nodes if nested else view_nodes_node_major
     placement = (height_r, jnp.min(ext_r), jnp.min(ext_m), height_m)
     if not differentiate_nodes:
         placement = jax.lax.stop_gradient(placement)
@@ -196,6 +208,28 @@ def inscattering_quadrature(
 
 #: Pixels per ``lax.map`` tile of :func:`inscattering_spherical` (the tile's per-node arrays stay in cache).
 TILE_PIXELS = 4096
+#: Pixels per ``lax.map`` tile of :func:`inscattering_quadrature`'s nested sun-path rule (its (P, n, n_sun)
+#: intermediates: 8 x 256 x 128 float64 is 2 MB).
+NESTED_TILE_PIXELS = 8
+
+
+def _map_pixel_tiles(fn, per_pixel, tile_pixels: int):
+    """``fn`` over tiles of ``tile_pixels`` along axis 0 of every array in ``per_pixel`` (None entries stay None).
+
+    Pads with the last pixel and drops the padding from the (P, ...) result.
+    """
+    n = next(x for x in per_pixel if x is not None).shape[0]
+    n_tiles = -(-n // tile_pixels)
+    pad = n_tiles * tile_pixels - n
+
+    def tiles(x):
+        if x is None:
+            return None
+        x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
+        return x.reshape((n_tiles, tile_pixels) + x.shape[1:])
+
+    out = jax.lax.map(fn, tuple(tiles(x) for x in per_pixel))
+    return out.reshape((n_tiles * tile_pixels,) + out.shape[2:])[:n]
 
 
 def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
