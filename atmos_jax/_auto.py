@@ -9,9 +9,9 @@ exposure factor where the exposure is unknown. Two stages share the budget:
 the multiple-scattering solver (from none up a ladder of stream/mode/order
 counts; each rung with ``base.polarization``, or scalar then polarized with
 ``polarization="auto"``; the reference multiple scattering is polarized) and the single-scattering quadrature (geometry x view-node count, in
-order of a cost model calibrated on CPU timings: plane-parallel node ~ 0.6 of
-a spherical node; a geometry is skipped outright when its most accurate
-candidate already fails). The chosen pair is verified once as one model.
+order of frame times measured on CPU, ``benchmarks.calibrate_auto``: plane-parallel
+0.4-0.7 of spherical up to 12 nodes, 1.3x from 16; a geometry is skipped outright
+when its most accurate candidate already fails). The chosen pair is verified once as one model.
 
 Example:
     >>> import numpy as np
@@ -40,12 +40,16 @@ from ._sky import sky_radiance, to_channels
 __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model", "scene_sample", "MS_REFERENCE",
            "MS_LADDER", "MAX_FACTOR", "POLARIZATION_REFERENCE"]
 
-#: Cost of one view node relative to a spherical node (measured, ``benchmarks/results/summary.md``:
-#: 512x512 RGB float32 on a 2-core CPU, with the spherical kernel ``inscattering_spherical``: plane-parallel
-#: 0.58-0.84 (median 0.70) of spherical at 4-64 nodes; a spherical frame ~ 26 ms + 9.0 ms per node on the
-#: loaded VM of that run, i.e. a per-pixel overhead of ~ 2.9 nodes).
-_GEOMETRY_COST = {"plane-parallel": 0.7, "spherical": 1.0}
-_PER_PIXEL_OVERHEAD_NODES = 3.0
+#: Measured frame times (ms) per geometry and view-node count: ``python -m benchmarks.calibrate_auto``
+#: (``benchmarks/results/auto_cost.md``: 512x512 RGB float32 ``render_directions``, sun zenith 60 deg, medians
+#: of round-robin rounds, two runs averaged, on the quiet 2-core VM, 2026-12-17). Plane-parallel is the
+#: cheaper geometry up to 12 nodes (0.43-0.74 of spherical) and the dearer one from 16 on (1.3x: its
+#: general kernel has no pixel tiles, the spherical kernel does); a spherical frame is about 5 ms per
+#: node plus 6 nodes' worth of per-pixel work.
+_FRAME_MS = {
+    "plane-parallel": {2: 14.8, 3: 20.6, 4: 24.0, 6: 44.3, 8: 48.0, 12: 70.9, 16: 141.8, 24: 213.4, 32: 227.1},
+    "spherical": {2: 34.1, 3: 37.2, 4: 46.0, 6: 63.2, 8: 70.3, 12: 97.3, 16: 107.7, 24: 157.8, 32: 172.8},
+}
 #: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
 #: 0.3-0.55 % at most (horizon views) over fisheye skies of turbidity 2-4, sun zenith 20-75 deg.
@@ -61,11 +65,24 @@ MAX_FACTOR = 5.0
 NODE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32)
 
 
+def _frame_ms(geometry: str, nodes: int) -> float:
+    """:data:`_FRAME_MS` at ``nodes``: linear between the measured counts, extrapolated from the end pairs."""
+    table = _FRAME_MS[geometry]
+    counts = sorted(table)
+    if nodes in table:
+        return table[nodes]
+    i = int(np.clip(np.searchsorted(counts, nodes), 1, len(counts) - 1))
+    n0, n1 = counts[i - 1], counts[i]
+    t0, t1 = table[n0], table[n1]
+    return max(t0 + (t1 - t0) * (nodes - n0) / (n1 - n0), 0.1 * table[counts[0]])
+
+
 def relative_cost(model) -> float:
-    """Cost-model estimate of a frame's time (arbitrary units; spherical node = 1 per band)."""
+    """Cost-model estimate of a frame's time: ms of a 512x512 frame on the calibration CPU (:data:`_FRAME_MS`,
+    measured in RGB), times ``1 + 0.25 (bands - 1)`` / 3 bands' worth for other band counts."""
     n_bands = len(model.band_wavelengths_nm)
-    per_node = _GEOMETRY_COST[model.geometry] * (1.0 + 0.25 * (n_bands - 1))
-    return per_node * (model.nodes + _PER_PIXEL_OVERHEAD_NODES)
+    band_factor = (1.0 + 0.25 * (n_bands - 1)) / 1.5
+    return _frame_ms(model.geometry, int(model.nodes)) * band_factor
 
 
 def reference_model(base, nodes: int = 256, sun_nodes: int = 128):
@@ -314,7 +331,7 @@ def choose_model(scene, tolerance: float = 0.01, base=None, *, max_samples: int 
         return rec
 
     # a geometry whose most accurate candidate fails is dropped without trying the rest
-    geoms = sorted({m.geometry for m in cands}, key=lambda g: _GEOMETRY_COST[g])
+    geoms = sorted({m.geometry for m in cands}, key=lambda g: _frame_ms(g, 8))
     for geom in geoms[:-1]:  # the costliest geometry is walked anyway
         best = max((m for m in cands if m.geometry == geom), key=lambda m: m.nodes)
         if evaluate(best)["error_max"] > ss_budget:

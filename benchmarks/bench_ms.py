@@ -25,9 +25,9 @@ Rows:
   solver's residual with the multiple-scattered part replaced by its first-order expansion (what
   each solver step differentiates; ``fitting._solve``), and the expansion's update per outer step
   (the field and its Jacobian by one forward pass with n tangents, as ``ms_update_arrays``), each
-  against the whole-model forward. ``fitting``'s programs are private, so these are built here from
-  public names (``FitArgs``' public fields and methods); ``replica_cost_rel_diff`` checks that the
-  residual built here reproduces the fit's cost at its optimum.
+  against the whole-model forward: the fit's own programs, ``fitting.residuals`` (with and without
+  the expansion) and ``fitting.ms_update_arrays``; ``cost_rel_diff`` checks that the residual
+  reproduces the fit's cost at its optimum.
 * fit: wall time of ``fitting.fit_image`` (model choice, solves, diagnostics), first call (compiles)
   and a second call in the same process; solver steps, outer iterations (solves with the expansion,
   counted through ``atmos_jax.persistent_call``) and the errors of AOD(550), v against the truth.
@@ -54,7 +54,6 @@ from . import hemisphere_dirs, timed
 SUN_ZENITH, SUN_AZIMUTH = 50.0, 135.0
 AOD550, V, EXPOSURE, NOISE, SEED = 0.15, 3.3, 25.0, 0.01, 7
 TRUTH_MODEL = aj.Model(nodes=8, multiple_scattering="sos", spectral="linear-srgb", solar="astm-g173")
-CHUNK_ROWS = 2048  # rows per chunk of the single-scattered part, as in fitting's residuals
 
 
 def _camera(n: int) -> dict:
@@ -195,77 +194,21 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
 
 
 # ---------------------------------------------------------------- Jacobian
-def _params(theta, args):
-    """``atmos_jax.Params`` of the fit's theta (fixed values + the free ones), as fitting's ``params_from_theta``."""
-    vals = args.fixed_dict()
-    vals.update(args.free.values(theta, vals))
-    return aj.Params(**vals)
-
-
-def _single_rows(params, args):
-    model = args.model.replace(multiple_scattering="none")
-    dirs = args.obs.view_dirs
-    n = dirs.shape[0]
-    k = -(-n // CHUNK_ROWS)
-    d = jnp.concatenate([dirs, jnp.broadcast_to(dirs[:1], (k * CHUNK_ROWS - n, 3))]).reshape(k, CHUNK_ROWS, 3)
-    rad = jax.lax.map(lambda dc: aj.sky_radiance(dc, args.suns[0], params, model).T, d)
-    return jnp.swapaxes(rad, 1, 2).reshape(k * CHUNK_ROWS, -1)[:n] * args.obs.scale
-
-
-def _ms_rows(theta, args):
-    return aj.multiple_scattering_scans(args.obs.view_dirs, args.suns, args.sun_index, _params(theta, args), args.model)
-
-
-def _whitened(pred, obs):
-    w = obs.weight / obs.sigma ** 2
-    if obs.exposure == "fixed":
-        e = jnp.ones(pred.shape[1], pred.dtype)
-    elif obs.exposure == "global":
-        e = jnp.full(pred.shape[1], jnp.sum(w * obs.observed * pred) / jnp.sum(w * pred * pred))
-    else:
-        e = jnp.sum(w * obs.observed * pred, 0) / jnp.sum(w * pred * pred, 0)
-    return (jnp.sqrt(obs.weight) * (obs.observed - e * pred) / obs.sigma).reshape(-1)
-
-
-def _expanded(theta, lin):
-    return jnp.maximum(lin.value + jnp.tensordot(theta - lin.theta, lin.jacobian, axes=1), 0.0)
-
-
-def solver_residual(theta, args, lin):
-    """The solver's residual with the multiple-scattered part expanded to first order about ``lin.theta``."""
-    pred = _single_rows(_params(theta, args), args) + _expanded(theta, lin) * args.obs.scale
-    return _whitened(pred, args.obs)
-
-
-def ms_update(theta, args, lin):
-    """One outer step's expansion: the field and its Jacobian (n tangents), the cost there and the gap."""
-    eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
-    value, jac = jax.vmap(lambda d: jax.jvp(lambda t: _ms_rows(t, args), (theta,), (d,)), out_axes=(None, 0))(eye)
-    single = _single_rows(_params(theta, args), args)
-    r_new = _whitened(single + value * args.obs.scale, args.obs)
-    r_old = _whitened(single + _expanded(theta, lin) * args.obs.scale, args.obs)
-    return value, jac, 0.5 * jnp.sum(r_new ** 2), jnp.sqrt(jnp.sum((r_new - r_old) ** 2))
-
-
 def jacobian_rows(res) -> dict:
-    args = res.fit_args.with_ms_linear(None)
-    lin = res.fit_args.ms_linear
+    # the fit's own residual programs (fitting.residuals, fitting.ms_update_arrays), as its solver runs them
+    args = res.fit_args.with_ms_linear(None)  # the whole model: the multiple scattering solved at every call
+    lin_args = res.fit_args  # with the expansion about the last outer iteration's estimates
     with jax.enable_x64(True):
         theta = jnp.asarray(res.theta, jnp.float64)
-
-        def whole(t):
-            p = _params(t, args)
-            pred = aj.sky_radiance_scans(args.obs.view_dirs, args.suns, args.sun_index, p, args.model) * args.obs.scale
-            return _whitened(pred, args.obs)
-
         progs = {
-            "whole-model residual (forward)": jax.jit(whole),
-            "solver residual with the expansion (forward)": jax.jit(lambda t: solver_residual(t, args, lin)),
+            "whole-model residual (forward)": jax.jit(lambda t: fitting.residuals(t, args)),
+            "solver residual with the expansion (forward)": jax.jit(lambda t: fitting.residuals(t, lin_args)),
             "solver residual with the expansion: value + jacfwd": jax.jit(jax.jacfwd(
-                lambda t: (solver_residual(t, args, lin),) * 2, has_aux=True)),
-            "whole model: value + jacfwd": jax.jit(jax.jacfwd(lambda t: (whole(t),) * 2, has_aux=True)),
+                lambda t: (fitting.residuals(t, lin_args),) * 2, has_aux=True)),
+            "whole model: value + jacfwd": jax.jit(jax.jacfwd(lambda t: (fitting.residuals(t, args),) * 2,
+                                                                has_aux=True)),
             "expansion update per outer step (field + n tangents, residuals)": jax.jit(
-                lambda t: ms_update(t, args, lin)),
+                lambda t: fitting.ms_update_arrays(t, lin_args)),
         }
         times = {}
         for name, f in progs.items():
@@ -283,12 +226,12 @@ def jacobian_rows(res) -> dict:
                ratio_update_to_whole_forward=times["expansion update per outer step (field + n tangents, residuals)"]["ms"]
                / fwd,
                ratio_whole_jacobian_to_whole_forward=times["whole model: value + jacfwd"]["ms"] / fwd,
-               replica_cost_rel_diff=abs(0.5 * float(np.sum(r * r)) / res.cost - 1),
+               cost_rel_diff=abs(0.5 * float(np.sum(r * r)) / res.cost - 1),
                jacobian_finite=bool(np.all(np.isfinite(jac))))
     print(f"  ms jacobian ({out['rows']} rows x {out['channels']}): solver value+jac / whole forward "
           f"x{out['ratio_solver_jacobian_to_whole_forward']:.2f}, / its own forward "
           f"x{out['ratio_solver_jacobian_to_solver_forward']:.2f}; update x{out['ratio_update_to_whole_forward']:.2f}; "
-          f"cost check {out['replica_cost_rel_diff']:.1e}", flush=True)
+          f"cost check {out['cost_rel_diff']:.1e}", flush=True)
     return out
 
 

@@ -354,8 +354,8 @@ def ms_markdown(ms) -> list[str]:
     L += ["", "Errors " + _ms_reference_words(ms) + ", on the `bench_forward` direction set (no exposure factor).", ""]
     jc = ms["jacobian"]
     L += [f"Jacobian ({jc['rows']} rows x {jc['channels']} channels of the photo fit, free {', '.join(jc['free'])}, "
-          f"float64, jacfwd; the residual built from public names reproduces the fit's cost to "
-          f"{jc['replica_cost_rel_diff']:.1e}):", "", "| program | ms | compile s |", "|---|---|---|"]
+          f"float64, jacfwd, the fit's own residual programs; the residual reproduces the fit's cost to "
+          f"{jc['cost_rel_diff']:.1e}):", "", "| program | ms | compile s |", "|---|---|---|"]
     L += [f"| {name} | {t['ms']:.1f} | {t['compile_s']:.1f} |" for name, t in jc["times"].items()]
     w, f = fit["warm"], fit["first_call"]
     L += ["", "| fit_image call | wall s | fit's own wall_time_s | steps | outer iterations | expansions | AOD(550) | v | "

@@ -54,6 +54,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_manifest": ("ManifestItem", "manifest_items", "read_manifest"),
     "_dask": ("require_dask",),
     "_levenberg_marquardt": ("LevenbergMarquardt",),
+    "_least_squares": ("residuals",),
+    "_solve": ("ms_update_arrays",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)
@@ -104,3 +106,5 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._manifest import ManifestItem, manifest_items, read_manifest  # noqa: F401
     from ._dask import require_dask  # noqa: F401
     from ._levenberg_marquardt import LevenbergMarquardt  # noqa: F401
+    from ._least_squares import residuals  # noqa: F401
+    from ._solve import ms_update_arrays  # noqa: F401

@@ -41,7 +41,7 @@ def _ms_entry(frame_ms=55.8, ratio=0.47, rate=1.2):
         "jacobian": {"rows": 4096, "channels": 3, "free": ["c", "v", "g"], "times": times,
                      "ratio_solver_jacobian_to_whole_forward": ratio, "ratio_solver_jacobian_to_solver_forward": 3.6,
                      "ratio_update_to_whole_forward": 3.5, "ratio_whole_jacobian_to_whole_forward": 3.8,
-                     "replica_cost_rel_diff": 2e-16},
+                     "cost_rel_diff": 2e-16},
         "fit": {"grid": "128x128", "pixels": 4096, "model_words": "spherical 6 nodes", "truth": {"aod550": 0.15, "v": 3.3},
                 "truth_model": {"nodes": 8, "multiple_scattering": "sos"}, "first_call": dict(call, wall_s=160.0),
                 "warm": call, "rel_error": {"aod550": 8e-4, "v": 5e-4}},
