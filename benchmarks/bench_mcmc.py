@@ -19,24 +19,38 @@ LO = np.array([0.2, 2.0, 0.0])
 HI = np.array([30.0, 5.0, 0.95])
 
 
-def log_prob_factory(model=MODEL):
-    """(log_prob(theta), theta_true) of the 200-sample spectrum rendered and judged with ``model`` (free c, v, g)."""
+def spectrum_case(model=MODEL):
+    """The benchmark's spectrum: (view, sun, data, sigma, theta_true) rendered with ``model`` (1 % noise)."""
     view = jnp.asarray(aj.direction_from_angles(np.deg2rad(60.0), np.deg2rad(300.0)))
     sun = jnp.asarray(aj.sun_direction(50.0, 135.0))
     truth = aj.Params.from_turbidity(3.0)
     clean = aj.sky_radiance(view, sun, truth, model)
     rng = np.random.default_rng(2)
     data = clean * (1 + 0.01 * jnp.asarray(rng.standard_normal(clean.shape)))
-    sigma = 0.01 * clean
     theta_true = np.array([float(truth.c) * 1e16, float(truth.v), float(truth.g)])
+    return view, sun, data, 0.01 * clean, theta_true
+
+
+def params_of(theta):
+    """``atmos_jax.Params`` of the benchmark's theta (c in 1e-16, v, g)."""
+    return aj.Params(c=theta[0] * 1e-16, v=theta[1], g=theta[2])
+
+
+def log_prob_from(radiance, data, sigma):
+    """log_prob(theta) of ``radiance(theta)`` against ``data`` (Gaussian ``sigma``, uniform box prior)."""
 
     def log_prob(theta):
-        p = aj.Params(c=theta[0] * 1e-16, v=theta[1], g=theta[2])
-        r = (aj.sky_radiance(view, sun, p, model) - data) / sigma
+        r = (radiance(theta) - data) / sigma
         inside = jnp.all((theta > LO) & (theta < HI))
         return jnp.where(inside, -0.5 * jnp.sum(r * r), -jnp.inf)
 
-    return log_prob, theta_true
+    return log_prob
+
+
+def log_prob_factory(model=MODEL):
+    """(log_prob(theta), theta_true) of the 200-sample spectrum rendered and judged with ``model`` (free c, v, g)."""
+    view, sun, data, sigma, theta_true = spectrum_case(model)
+    return log_prob_from(lambda t: aj.sky_radiance(view, sun, params_of(t), model), data, sigma), theta_true
 
 
 def run(quick: bool = False) -> dict:

@@ -247,18 +247,38 @@ def spectrum_model():
     return chosen.replace(spectral="spectrum", wavelengths_nm=WL, solar="flat"), facts
 
 
+def expanded_log_prob(model):
+    """bench_mcmc's log-prob with the multiple-scattered part expanded to first order about the truth, as
+    ``fitting.sample_posterior``'s walkers evaluate a multiple-scattering fit (single scattering exact):
+    (log_prob, theta_true)."""
+    from .bench_mcmc import log_prob_from, params_of, spectrum_case
+
+    view, sun, data, sigma, theta_true = spectrum_case(model)
+    single = model.replace(multiple_scattering="none")
+    t0 = jnp.asarray(theta_true)
+
+    def ms(t):
+        return aj.sky_radiance(view, sun, params_of(t), model) - aj.sky_radiance(view, sun, params_of(t), single)
+
+    value, jac = jax.jit(lambda t: (ms(t), jax.jacfwd(ms)(t)))(t0)  # (B,), (B, 3)
+    return log_prob_from(lambda t: aj.sky_radiance(view, sun, params_of(t), single)
+                         + jnp.maximum(value + jac @ (t - t0), 0.0), data, sigma), theta_true
+
+
 def mcmc_rows(quick: bool) -> dict:
     from .bench_mcmc import log_prob_factory
 
     model, facts = spectrum_model()
     out = dict(model=model.describe(), model_words=describe(model), choice_note=facts["note"], evals_per_s={})
     # the whole multiple-scattering model costs ~1 s per evaluation on a 2-core CPU (a polarized field
-    # of 200 bands): small batches; single scattering with bench_mcmc's batches
+    # of 200 bands): small batches; the expansion (what sample_posterior's walkers evaluate) and single
+    # scattering with bench_mcmc's batches
     plans = (("multiple_scattering", model, (2, 4) if quick else (4, 16), 2),
+             ("expanded_multiple_scattering", model, (32, 1024), 5),
              ("single_scattering", model.replace(multiple_scattering="none"), (32, 1024), 5))
     with jax.enable_x64(True):
         for label, m, batches, reps in plans:
-            log_prob, theta_true = log_prob_factory(m)
+            log_prob, theta_true = (expanded_log_prob if label.startswith("expanded") else log_prob_factory)(m)
             batched = jax.jit(jax.vmap(log_prob))
             rng = np.random.default_rng(3)
             rates, first = {}, {}
@@ -274,8 +294,9 @@ def mcmc_rows(quick: bool) -> dict:
             out["evals_per_s"][label] = rates
             out.setdefault("first_call_s", {})[label] = first
     ms, ss = out["evals_per_s"]["multiple_scattering"], out["evals_per_s"]["single_scattering"]
-    print(f"  ms mcmc ({describe(model)}): {max(ms.values()):.3g} evals/s (single scattering, same nodes: "
-          f"{max(ss.values()):.3g})", flush=True)
+    ex = out["evals_per_s"]["expanded_multiple_scattering"]
+    print(f"  ms mcmc ({describe(model)}): whole model {max(ms.values()):.3g} evals/s, expanded (the walkers') "
+          f"{max(ex.values()):.3g}, single scattering {max(ss.values()):.3g}", flush=True)
     return out
 
 

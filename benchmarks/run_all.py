@@ -136,11 +136,15 @@ def ms_targets(res: dict) -> list[tuple[str, str, str, str]]:
         out.append(_ms_fit_target(ms["fit"], res.get("fitting")))
     if not _ms_failed(ms, "mcmc", missing=True):
         mc = ms["mcmc"]
-        r = max(mc["evals_per_s"]["multiple_scattering"].values())
+        r_whole = max(mc["evals_per_s"]["multiple_scattering"].values())
         r_ss = max(mc["evals_per_s"]["single_scattering"].values())
+        expanded = mc["evals_per_s"].get("expanded_multiple_scattering")
+        r = max(expanded.values()) if expanded else r_whole
+        what = ("the multiple-scattered part expanded about the estimates, as sample_posterior's walkers" if expanded
+                else "the whole model, as sample_posterior")
         out.append((f"multiple scattering: >= {LOGPROB_MIN_RATE:.0e} log-prob evals/s (200-sample spectrum)" + cmp,
-                    f"{r:.3g} /s (jit+vmap; the same model without multiple scattering {r_ss:.3g} /s)",
-                    _status(r >= LOGPROB_MIN_RATE), mc["model_words"] + " (the whole model, as sample_posterior)"))
+                    f"{r:.3g} /s (jit+vmap; the whole model {r_whole:.3g} /s, without multiple scattering "
+                    f"{r_ss:.3g} /s)", _status(r >= LOGPROB_MIN_RATE), mc["model_words"] + f" ({what})"))
     return out
 
 

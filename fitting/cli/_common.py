@@ -268,6 +268,8 @@ def write_outputs(result, out: pathlib.Path, *, force: bool, mcmc=None, chain=No
             raise KeyboardInterrupt(interrupted_message(e, result.provenance.get("command_line"))) from None
         written.append(chain_path)
         post = result.posterior
+        for w in post.summary.get("warnings", []):
+            progress(f"MCMC warning: {w}")
         written.append(fitting.plot_corner(post.samples, post.names, out / "corner.png"))
         written.append(fitting.plot_traces(post.chain, post.names, out / "traces.png"))
     if result.image is not None:

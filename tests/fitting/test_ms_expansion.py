@@ -83,9 +83,15 @@ def test_solve_reaches_the_whole_models_optimum(problem):
     np.testing.assert_array_equal(np.asarray(sol.fit_args.ms_linear.theta), sol.theta)
 
 
-def test_fit_recovers_truth(problem):
-    obs, info, truth, _, _ = problem
-    res = fit_observation(obs, info, free=("c", "v", "g"), model=MODEL, start={"g": 0.76})
+@pytest.fixture(scope="module")
+def fitted(problem):
+    obs, info, _, _, _ = problem
+    return fit_observation(obs, info, free=("c", "v", "g"), model=MODEL, start={"g": 0.76})
+
+
+def test_fit_recovers_truth(problem, fitted):
+    _, _, truth, _, _ = problem
+    res = fitted
     assert res.status == "converged"
     for name in ("c", "v", "g"):
         v, s = res.diagnostics.values[name], res.diagnostics.std[name]
@@ -100,3 +106,29 @@ def test_mie_phase_fits_without_g(problem):
     res = fit_observation(obs, info, free=("c", "v", "g"), model=model)
     assert res.free == ("c", "v")  # the Mie phase function follows from v: g is not a parameter of it
     assert any("aerosol_phase='mie'" in n for n in res.notes)
+
+
+def test_posterior_walks_the_expansion_and_the_whole_model_confirms_it(fitted):
+    """sample_posterior of a multiple-scattering fit: the walkers use the fit's expansion; the check on
+    posterior draws passes there, and fails (with a warning) where the expansion is pushed far off its point."""
+    from fitting import sample_posterior
+    from fitting._sampling import EXPANSION_CHECK_SAMPLES, expansion_check
+
+    res = fitted
+    sampled = sample_posterior(res, n_walkers=8, n_steps=200, progress=False, seed=1)
+    post = sampled.posterior.summary
+    check = post["multiple_scattering_expansion"]
+    assert check["ok"] and check["ess_fraction"] >= 0.9 and check["n_samples"] == EXPANSION_CHECK_SAMPLES, check
+    assert not any("expansion" in w for w in post["warnings"])
+    for name in ("v", "g"):
+        q = post["parameters"][name]
+        s = res.diagnostics.std[name]
+        assert q["median"] == pytest.approx(res.diagnostics.values[name], abs=3 * s)
+        assert 0.3 < (q["q84"] - q["q16"]) / (2 * s) < 3.0, (name, q, s)
+
+    class Draws:  # theta draws far outside the posterior (0.3 in each solver coordinate)
+        def get_chain(self, discard=0, flat=False):
+            return np.asarray(res.theta) + 0.3 * np.random.default_rng(0).standard_normal((40, len(res.theta)))
+
+    far = expansion_check(Draws(), 0, res.fit_args, res.fit_args.with_ms_linear(None), 1.0)
+    assert not far["ok"] and far["ess_fraction"] < 0.9 and "approximate" in far["message"], far
