@@ -10,6 +10,7 @@ nested sun-path quadrature, many nodes, float64.
 from __future__ import annotations
 
 import functools
+import time
 
 import jax
 import jax.numpy as jnp
@@ -100,10 +101,16 @@ def run(quick: bool = False) -> dict:
             v = jnp.asarray(frame, dtype)
             s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), dtype)
             pp = p.astype(dtype)
+            # the colour tables (colour-science's import and its colour-matching integrals): Python work once
+            # per process and colour mode, timed apart from the trace + compile
+            t0 = time.perf_counter()
+            model.channel_weights()
+            setup = time.perf_counter() - t0
             first, med, ts = timed(lambda: render_directions(v, s, pp, model, chunk_pixels=CHUNK), repeats=9)
             row = dict(label=label, geometry=model.geometry, nodes=model.nodes, spectral=model.spectral,
                        n_bands=len(model.band_wavelengths_nm), dtype=dt, density=model.density,
-                       frame_ms=med * 1e3, compile_s=first - med, times_ms=[t * 1e3 for t in ts])
+                       frame_ms=med * 1e3, compile_s=first - med, colour_setup_s=setup,
+                       times_ms=[t * 1e3 for t in ts])
             for sz in SUN_ZENITHS:
                 d, sun, masks, ref = reference(sz, model.spectral, model.n_bands, n_grid, *ref_nodes)
                 val = np.asarray(render_directions(jnp.asarray(d, dtype), jnp.asarray(sun, dtype), pp, model,

@@ -64,8 +64,11 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
                         f"{tb['frame_ms']:.1f} ms ({tb['label']}; max err {err:.2%})",
                         _status(tb["frame_ms"] <= TABLE_MAX_MS and err <= 0.01), "table rebuilt every frame"))
         comp = max(r["compile_s"] for r in rows if r["nodes"] <= 16)
+        setup = max((r.get("colour_setup_s", 0.0) for r in rows), default=0.0)
         out.append(("compile <= 5 s", f"{comp:.1f} s (worst config with <= 16 nodes)",
-                    "pass" if comp <= 5 else "FAIL", ""))
+                    "pass" if comp <= 5 else "FAIL",
+                    f"trace + XLA compile of the first call; the colour tables cost {setup:.1f} s more once per "
+                    "process (colour-science's import and integrals), timed apart" if setup > 0 else ""))
     gr = res.get("gradients")
     if gr:
         frozen = [r for r in gr["rows"] if not r.get("differentiate_nodes", True)]
