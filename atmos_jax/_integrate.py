@@ -213,23 +213,29 @@ TILE_PIXELS = 4096
 NESTED_TILE_PIXELS = 8
 
 
-def _map_pixel_tiles(fn, per_pixel, tile_pixels: int):
-    """``fn`` over tiles of ``tile_pixels`` along axis 0 of every array in ``per_pixel`` (None entries stay None).
+def _map_pixel_tiles(fn, per_pixel, tile_pixels: int, axis: int = 0):
+    """``fn`` (``lax.map``) over tiles of ``tile_pixels`` pixels; the pixel axis is ``axis`` (0 or -1) of every
+    array in ``per_pixel`` (None entries stay None) and of ``fn``'s result.
 
-    Pads with the last pixel and drops the padding from the (P, ...) result.
+    Pads with the last pixel and drops the padding from the result.
     """
-    n = next(x for x in per_pixel if x is not None).shape[0]
+    n = next(x for x in per_pixel if x is not None).shape[axis]
     n_tiles = -(-n // tile_pixels)
     pad = n_tiles * tile_pixels - n
+    tile_axis = axis if axis < 0 else axis + 1  # the pixel axis of a stacked (n_tiles, ...) array
 
-    def tiles(x):
+    def tiles(x):  # pixels last, padded, split into (n_tiles, ..., tile), the pixel axis put back at ``axis``
         if x is None:
             return None
-        x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
-        return x.reshape((n_tiles, tile_pixels) + x.shape[1:])
+        x = jnp.moveaxis(x, axis, -1)
+        x = jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1) if pad else x
+        x = jnp.moveaxis(x.reshape(x.shape[:-1] + (n_tiles, tile_pixels)), -2, 0)
+        return jnp.moveaxis(x, -1, tile_axis)
 
-    out = jax.lax.map(fn, tuple(tiles(x) for x in per_pixel))
-    return out.reshape((n_tiles * tile_pixels,) + out.shape[2:])[:n]
+    out = jnp.moveaxis(jax.lax.map(fn, tuple(tiles(x) for x in per_pixel)), tile_axis, -1)  # (n_tiles, ..., tile)
+    out = jnp.moveaxis(out, 0, -2)
+    out = out.reshape(out.shape[:-2] + (n_tiles * tile_pixels,))[..., :n]
+    return jnp.moveaxis(out, -1, axis)
 
 
 def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
@@ -315,15 +321,7 @@ def inscattering_spherical(
     per_pixel = (mu_view, cos_theta, phase_r, phase_m)
     if n <= 2 * tile_pixels:
         out = _spherical_tile(*per_pixel, *consts)
-    else:
-        n_tiles = -(-n // tile_pixels)
-        pad = n_tiles * tile_pixels - n
-
-        def tiles(x):  # (..., P) -> (n_tiles, ..., tile), padding with the last pixel
-            x = jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1) if pad else x
-            return jnp.moveaxis(x.reshape(x.shape[:-1] + (n_tiles, tile_pixels)), -2, 0)
-
-        out = jax.lax.map(lambda a: _spherical_tile(*a, *consts), tuple(tiles(x) for x in per_pixel))
-        out = jnp.moveaxis(out, 0, -2).reshape(out.shape[1], n_tiles * tile_pixels)[:, :n]
+    else:  # (..., P) arrays, (B, P) result
+        out = _map_pixel_tiles(lambda a: _spherical_tile(*a, *consts), per_pixel, tile_pixels, axis=-1)
     out = out.T.astype(dtype)
     return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)

@@ -242,16 +242,15 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     above = view_dirs[..., 2] >= -HORIZON_TOLERANCE
     C = a_r.shape[-1]
 
-    def horner(j):  # the row polynomial of series j (0 <= j < 2C) at every pixel, (Z, A)
-        acc = coef[:, n_points - 1, j][:, None]
+    def horner(c, x):  # sum_k c[:, k] x^k for row coefficients c (Z, k, ...) broadcasting against x
+        acc = c[:, n_points - 1]
         for k in range(n_points - 2, -1, -1):
-            acc = acc * cphi + coef[:, k, j][:, None]
+            acc = acc * x + c[:, k]
         return acc
 
-    if C <= UNROLLED_CHANNELS:
-        return jnp.stack([jnp.where(above, pr * horner(j) + pm * horner(C + j), 0.0) for j in range(C)], axis=-1)
-    acc = coef[:, None, n_points - 1]  # (Z, 1, 2C): many channels, one vectorised chain
-    for k in range(n_points - 2, -1, -1):
-        acc = acc * cphi[..., None] + coef[:, None, k]
+    if C <= UNROLLED_CHANNELS:  # series j on its own (Z, A) plane
+        return jnp.stack([jnp.where(above, pr * horner(coef[:, :, j, None], cphi)
+                                    + pm * horner(coef[:, :, C + j, None], cphi), 0.0) for j in range(C)], axis=-1)
+    acc = horner(coef[:, :, None], cphi[..., None])  # (Z, A, 2C): many channels, one vectorised chain
     out = pr[..., None] * acc[..., :C] + pm[..., None] * acc[..., C:]
     return jnp.where(above[..., None], out, 0.0)

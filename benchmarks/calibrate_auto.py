@@ -19,7 +19,6 @@ import time
 
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
 
-NODE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32)
 GEOMETRIES = ("plane-parallel", "spherical")
 
 
@@ -49,7 +48,9 @@ def main(argv=None) -> int:
     frame = jnp.asarray(hemisphere_dirs(512), jnp.float32)
     sun = jnp.asarray(aj.sun_direction(60.0, 135.0), jnp.float32)
     params = aj.Params.from_turbidity(3.0).astype(jnp.float32)
-    cases = {(g, n): aj.Model(geometry=g, nodes=n) for g in GEOMETRIES for n in NODE_COUNTS}
+    # the candidates choose_model walks (their node counts per geometry)
+    cases = {(m.geometry, m.nodes): m for m in aj.candidate_models(aj.Model(), geometries=GEOMETRIES)}
+    node_counts = sorted({n for _, n in cases})
     for m in cases.values():
         jax.block_until_ready(aj.render_directions(frame, sun, params, m))
     load_before = os.getloadavg()
@@ -61,7 +62,7 @@ def main(argv=None) -> int:
             times[k].append(time.perf_counter() - t0)
     load_after = os.getloadavg()
     med = {k: float(np.median(t)) * 1e3 for k, t in times.items()}
-    fits = {g: fit_cost(NODE_COUNTS, [med[g, n] for n in NODE_COUNTS]) for g in GEOMETRIES}
+    fits = {g: fit_cost(node_counts, [med[g, n] for n in node_counts]) for g in GEOMETRIES}
     a_sph = fits["spherical"][0]
     node_cost = {g: fits[g][0] / a_sph for g in GEOMETRIES}
     overhead = {g: fits[g][1] for g in GEOMETRIES}
@@ -80,7 +81,7 @@ def main(argv=None) -> int:
         "| nodes | " + " | ".join(f"{g} ms" for g in GEOMETRIES) + " | plane-parallel / spherical |",
         "|---|" + "---|" * (len(GEOMETRIES) + 1),
     ]
-    for n in NODE_COUNTS:
+    for n in node_counts:
         lines.append(f"| {n} | " + " | ".join(f"{med[g, n]:.1f}" for g in GEOMETRIES)
                      + f" | {med['plane-parallel', n] / med['spherical', n]:.2f} |")
     lines += ["", "Least-squares fit `t = a_g (n + o_g)` over the node counts (for the record; the table above "

@@ -60,7 +60,7 @@ def sample_posterior(result: FitResult, *, n_walkers: int = 32, n_steps: int = 1
     exact = result.fit_args.with_ms_linear(None)  # the whole model
     # with multiple scattering the walkers see the fit's own first-order expansion of the multiple-scattered
     # part about the estimates (the single-scattered part exact), checked against the whole model afterwards
-    expanded = result.fit_args.ms_linear is not None and result.fit_args.model.multiple_scattering != "none"
+    expanded = result.fit_args.ms_linear is not None  # the fit's args carry one exactly when multiple scattering is on
     args = result.fit_args if expanded else exact
     d = result.diagnostics
     scale2 = d.reduced_chi2 if d.covariance_scaled else 1.0
@@ -104,8 +104,6 @@ def expansion_check(sampler, discard: int, expanded_args, exact_args, chi2_scale
     ``delta_max_abs`` (about its mean), ``ess_fraction`` (of the importance weights ``exp(d)``: 1 when the
     two posteriors agree) and ``ok`` (``ess_fraction >= EXPANSION_MIN_ESS``), with a ``message``.
     """
-    from ._posterior import batched_log_probability
-
     flat = sampler.get_chain(discard=int(discard), flat=True)
     if flat.shape[0] == 0:
         flat = sampler.get_chain(flat=True)
