@@ -42,7 +42,9 @@ def log_prob_from(radiance, data, sigma):
     def log_prob(theta):
         r = (radiance(theta) - data) / sigma
         inside = jnp.all((theta > LO) & (theta < HI))
-        return jnp.where(inside, -0.5 * jnp.sum(r * r), -jnp.inf)
+        # the sum of squares as a product with ones, as fitting's log_probability (a plain jnp.sum fused
+        # into the residual's loop runs about 1.7x slower on CPU)
+        return jnp.where(inside, -0.5 * ((r * r) @ jnp.ones(r.shape[-1], r.dtype)), -jnp.inf)
 
     return log_prob
 
