@@ -31,6 +31,7 @@ Example:
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -248,9 +249,12 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
             acc = acc * x + c[:, k]
         return acc
 
-    if C <= UNROLLED_CHANNELS:  # series j on its own (Z, A) plane
-        return jnp.stack([jnp.where(above, pr * horner(coef[:, :, j, None], cphi)
-                                    + pm * horner(coef[:, :, C + j, None], cphi), 0.0) for j in range(C)], axis=-1)
+    if C <= UNROLLED_CHANNELS:  # series j on its own (Z, A) plane; the planes stacked first, then moved last
+        # behind a barrier (a stack on the last axis became one CPU loop over (Z, A, C) that vectorised badly:
+        # the whole 512 x 512 RGB call in jax.jit took 3.6-4.3 ms that way, 2.4-2.8 ms this way)
+        planes = jnp.stack([jnp.where(above, pr * horner(coef[:, :, j, None], cphi)
+                                      + pm * horner(coef[:, :, C + j, None], cphi), 0.0) for j in range(C)], axis=0)
+        return jnp.moveaxis(jax.lax.optimization_barrier(planes), 0, -1)
     acc = horner(coef[:, :, None], cphi[..., None])  # (Z, A, 2C): many channels, one vectorised chain
     out = pr[..., None] * acc[..., :C] + pm[..., None] * acc[..., C:]
     return jnp.where(above[..., None], out, 0.0)
