@@ -1,4 +1,4 @@
-"""``benchmarks.run_all``'s summary: issue 13's targets, the multiple-scattering rows, and old results files.
+"""``benchmarks.run_all``'s summary and ``benchmarks.targets``: issue 13's targets, the MS rows, old results files.
 
 No benchmark runs here: the tables are built from a results dict (the committed ``benchmarks.json``,
 which may predate the multiple-scattering rows, and a small hand-made ``ms`` entry).
@@ -14,6 +14,7 @@ import pytest
 
 _had_flags = "XLA_FLAGS" in os.environ
 from benchmarks import run_all  # noqa: E402  (sets XLA_FLAGS for its own process by default)
+from benchmarks import targets as summary_targets  # noqa: E402
 
 if not _had_flags:
     os.environ.pop("XLA_FLAGS", None)
@@ -51,7 +52,7 @@ def _ms_entry(frame_ms=55.8, ratio=0.47, rate=1.2):
 
 
 def _targets(res):
-    return {row[0]: row for row in run_all.targets(res)}
+    return {row[0]: row for row in summary_targets.targets(res)}
 
 
 def test_issue_13_thresholds():
@@ -66,7 +67,7 @@ def test_issue_13_thresholds():
 
 def test_multiple_scattering_rows_judged_by_the_single_scattering_targets():
     def statuses(**kw):
-        return [r[2] for r in run_all.targets({"ms": _ms_entry(**kw)}) if r[0].startswith("multiple scattering")]
+        return [r[2] for r in summary_targets.targets({"ms": _ms_entry(**kw)}) if r[0].startswith("multiple scattering")]
 
     # forward, the fit's model at its budget, Jacobian, fit, MCMC
     assert statuses() == ["FAIL", "reported", "pass", "reported", "FAIL"]  # 55.8 ms; x0.47; 1.2 /s
@@ -97,6 +98,6 @@ def test_a_failed_section_is_recorded_and_summarised(monkeypatch):
     ms = bench_ms.run(quick=True)
     assert ms["fit"] == {"error": "RuntimeError: no photo"}
     assert "not run" in ms["forward"]["error"] and "not run" in ms["jacobian"]["error"]
-    rows = [r for r in run_all.targets({"ms": ms}) if r[0].startswith("multiple scattering")]
+    rows = [r for r in summary_targets.targets({"ms": ms}) if r[0].startswith("multiple scattering")]
     assert [r[2] for r in rows] == ["error", "error", "error", "FAIL"]  # fit, forward, jacobian; MCMC measured
     assert "Incomplete" in run_all.markdown({"ms": ms}, META)
