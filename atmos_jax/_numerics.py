@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "safe_div",
     "safe_log",
     "safe_arccos",
+    "arcsin_unit",
     "safe_pow",
     "one_minus_exp_over_x",
     "tiny_for",
@@ -110,6 +112,28 @@ def safe_pow(base: Float[ArrayLike, "..."], exponent: Float[ArrayLike, "..."]) -
     ok = base > 0
     bs = jnp.where(ok, base, 1.0)
     return jnp.where(ok, jnp.exp(exponent * jnp.log(bs)), 0.0)
+
+
+#: Abramowitz & Stegun 4.4.46: ``arcsin x = pi/2 - sqrt(1 - x) sum_k a_k x^k`` on [0, 1], |error| <= 2e-8
+_ARCSIN_COEFFS = (1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046, 0.0308918810, -0.0170881256,
+                  0.0066700901, -0.0012624911)
+
+
+def arcsin_unit(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``arcsin(clip(x, 0, 1))`` in rad from a polynomial (Abramowitz & Stegun 4.4.46, error <= 2e-8 rad;
+    3e-7 in float32), for coordinates such as a view's elevation where XLA's ``arcsin`` costs about 20x
+    more on CPU (7.6 against 0.35 ms for 512 x 512 float32). Finite gradient at 1 (:func:`safe_sqrt`),
+    where the exact one is infinite.
+
+    Example:
+        >>> round(float(arcsin_unit(0.5)), 6)
+        0.523599
+    """
+    x = jnp.clip(jnp.asarray(x), 0.0, 1.0)
+    acc = _ARCSIN_COEFFS[-1]
+    for a in _ARCSIN_COEFFS[-2::-1]:
+        acc = acc * x + a
+    return 0.5 * np.pi - safe_sqrt(1.0 - x) * acc
 
 
 def one_minus_exp_over_x(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:

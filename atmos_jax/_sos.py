@@ -84,7 +84,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import one_minus_exp_over_x, safe_div, safe_sqrt
+from ._numerics import arcsin_unit, one_minus_exp_over_x, safe_div, safe_sqrt
 from ._sos_tables import MS_CONFIGS, SOSConfig, norm_legendre_jnp, sos_tables
 from ._sos_vector import (polarized_kernels, polarized_level_sources, polarized_sun_source,
                           rayleigh_depolarization_ratio)
@@ -238,7 +238,7 @@ def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig, tau_total):
     (module docstring: where and how large); ``jnp.maximum`` has derivative 0 where it clamps.
     """
     t = sos_tables(cfg)
-    e = jnp.arcsin(jnp.clip(mu_v, 0.0, 1.0))
+    e = arcsin_unit(mu_v)  # the view's elevation (rad), as a polynomial (XLA's arcsin is ~20x slower)
     s = e / t["d_elev"]
     i0 = jnp.clip(jnp.floor(s), 0, cfg.n_out - 2).astype(jnp.int32)
     fr = jnp.clip(s - i0, 0.0, 1.0)
