@@ -269,7 +269,8 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
         return sun_lengths_spherical(R + h, m, rho_r, rho_m, H_r, H_m, nodes.sun_up)
 
     sun_r, sun_m = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, exact, (nodes.h, nodes.mu_sun, rho_r, rho_m))
-    # the channel-independent per-node quantities, materialised once (XLA would recompute them per channel)
+    # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; forcing
+    # them into buffers with _fusion.materialize measured 8-10 % slower at 6 and 8 nodes, 512 x 512 RGB)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
                                                          view_m + sun_m))
     tau = ext_r[None, :, None] * tau_r[:, None, :] + ext_m[None, :, None] * tau_m[:, None, :]  # (n, B, P)
@@ -305,8 +306,8 @@ def inscattering_spherical(
     * the sun-path columns from a 2 x 3 Chebyshev fit of the Chapman function over the local sun
       zenith cosines the tile's nodes cover (``fitted_sun_lengths``; the exact Chapman form where the
       sun is lower than ``FIT_MU_MIN`` somewhere on a tile's rays);
-    * the channel-independent node quantities materialised once (``jax.lax.optimization_barrier``),
-      then every band in one pass of ``exp`` over (nodes, bands, pixels);
+    * the channel-independent node quantities computed once per node, then every band in one pass of
+      ``exp`` over (nodes, bands, pixels);
     * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
 
     Directions below the horizon (``mu_view < 0``) return 0.

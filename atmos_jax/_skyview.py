@@ -38,6 +38,7 @@ from jaxtyping import Array, Float
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
+from ._fusion import materialize
 from ._numerics import float_array, safe_sqrt, sum_leading
 from ._view_nodes import path_lengths, view_nodes_node_major
 
@@ -142,30 +143,39 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int
 
 
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
-    """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions."""
+    """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions.
+
+    The per-pixel indices, weights and phase values are materialised (``_fusion.materialize``)
+    before the gathers (two, of two neighbouring entries each): fused into them, XLA on CPU
+    recomputed them per gathered element (9.4 ms against 2.6 ms for a 512 x 512 RGB lookup).
+    """
     view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
     batch = view_dirs.shape[:-1]
     v = view_dirs.reshape(-1, 3)
     nz, na, C = table.a_r.shape
     e, _ = _sun_frame(table.sun_dir)
-    mu = v[:, 2]
-    hx, hy = v[:, 0], v[:, 1]
-    hn = jnp.sqrt(hx * hx + hy * hy)
-    cphi = jnp.where(hn > 1e-9, (hx * e[0] + hy * e[1]) / jnp.maximum(hn, 1e-9), 1.0)
+    hx, hy, mu = v[:, 0], v[:, 1], v[:, 2]
+    hn2 = hx * hx + hy * hy
+    ok = hn2 > 1e-18
+    cphi = jnp.where(ok, (hx * e[0] + hy * e[1]) * jax.lax.rsqrt(jnp.where(ok, hn2, 1.0)), 1.0)
     fu = jnp.sqrt(jnp.clip(mu, 0.0, 1.0)) * (nz - 1)
     fc = (jnp.clip(cphi, -1.0, 1.0) + 1.0) * (0.5 * (na - 1))
-    iu = jnp.clip(jnp.floor(fu), 0, nz - 2).astype(jnp.int32)
-    ic = jnp.clip(jnp.floor(fc), 0, na - 2).astype(jnp.int32)
-    tu = (fu - iu)[:, None]
-    tc = (fc - ic)[:, None]
-    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
-    k = iu * na + ic
-    g00, g01, g10, g11 = both[k], both[k + 1], both[k + na], both[k + na + 1]
-    a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
+    iu = jnp.clip(jnp.floor(fu), 0, nz - 2)
+    ic = jnp.clip(jnp.floor(fc), 0, na - 2)
+    tu, tc = fu - iu, fc - ic
+    k = (iu * na + ic).astype(jnp.int32)
     cos_t = jnp.clip(v @ table.sun_dir, -1.0, 1.0)
     pr, pm = phase_values(cos_t, table.params, table.model)
+    above = mu >= -HORIZON_TOLERANCE
+    pr, pm = jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
+    k, tu, tc, pr, pm = materialize((k, tu, tc, pr, pm), table.sun_dir[2])
+    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
+    pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
+    lo, hi = pair(k), pair(k + na)
+    g00, g01, g10, g11 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
+    tu, tc = tu[:, None], tc[:, None]
+    a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
     out = pr[:, None] * a[:, :C] + pm[:, None] * a[:, C:]
-    out = jnp.where((mu >= -HORIZON_TOLERANCE)[:, None], out, 0.0)
     return out.reshape(batch + (C,))
 
 

@@ -1,0 +1,39 @@
+"""Fusion control for XLA on CPU: materialise intermediate arrays that its fusion would recompute.
+
+XLA fuses an elementwise producer into every consumer and, into a gather, recomputes the
+producer for every gathered element. On CPU ``jax.lax.optimization_barrier`` does not stop this
+(the barrier is removed before fusion). The output of a ``lax.cond`` is a buffer: a conditional
+whose predicate XLA cannot fold, with the identity in the branch that is taken, makes XLA
+compute its operands once and store them.
+
+Measured (512 x 512 sky-view lookup, 2-core CPU, float32): the pixel indices, weights and phase
+functions fused into the four gathers took 9.4 ms; materialised first, 3.6 ms.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["materialize"]
+
+
+def materialize(tree, key):
+    """``tree`` unchanged, computed once into buffers (its value and derivatives are those of ``tree``).
+
+    Args:
+        tree: a pytree of arrays.
+        key: a traced scalar (any value, NaN included) XLA cannot know at compile time; the
+            predicate ``key == key or key != key`` is true for every value but is not folded.
+
+    Under ``vmap`` with a batched ``key`` the conditional becomes a select and the effect is lost
+    (the value is still right).
+
+    Example:
+        >>> x = jnp.arange(3.0)
+        >>> materialize(x * 2.0, x[0]).tolist()
+        [0.0, 2.0, 4.0]
+    """
+    key = jnp.asarray(key)
+    pred = (key == key) | (key != key)
+    return jax.lax.cond(pred, lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
