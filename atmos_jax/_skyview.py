@@ -30,6 +30,8 @@ Example:
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -179,10 +181,13 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     return out.reshape(batch + (C,))
 
 
-@eqx.filter_jit
+@functools.partial(jax.jit, static_argnames=("model", "n_zenith", "n_azimuth", "table_nodes"))
 def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azimuth: int = 64,
                    table_nodes: int | None = 16):
-    """Build the table and look every direction up, in one jitted call (the cost a frame pays)."""
+    """Build the table and look every direction up, in one jitted call (the cost a frame pays).
+
+    ``jax.jit`` with the model and sizes static (``eqx.filter_jit``'s dispatch cost about 0.4 ms a
+    call more, a third of a 512 x 512 :func:`render_rows` frame)."""
     table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
     return skyview_radiance(table, view_dirs)
 
@@ -195,7 +200,8 @@ ROW_POINTS = 3
 UNROLLED_CHANNELS = 8
 
 
-@eqx.filter_jit
+# jax.jit, the model static: eqx.filter_jit cost 0.4 ms more per call (1.48 against 1.09 ms, 512 x 512 RGB)
+@functools.partial(jax.jit, static_argnames=("model", "n_points", "row_nodes"))
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
                 n_points: int = ROW_POINTS, row_nodes: int | None = 16) -> Float[Array, "Z A C"]:
     """Sky radiance on a grid whose rows share a view zenith (equirectangular panoramas, sky-view grids).
