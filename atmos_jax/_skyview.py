@@ -44,7 +44,8 @@ from ._fusion import materialize
 from ._numerics import float_array, safe_sqrt, sum_leading
 from ._view_nodes import path_lengths, view_nodes_node_major
 
-__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
+__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS",
+           "ROW_NODES"]
 
 
 class SkyViewTable(eqx.Module):
@@ -196,6 +197,11 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azi
 #: Chebyshev points in ``q = view . sun`` per row of :func:`render_rows`.
 ROW_POINTS = 3
 
+#: View nodes per sample of :func:`render_rows` (its max error against the converged reference, 512 x 512 RGB,
+#: turbidity 3: 0.14 % / 0.19 % at sun zenith 50 / 85 deg, against 0.08 / 0.15 % at 16 nodes and 0.35 / 0.45 % at
+#: ``Model()``'s 8; the row table's build 0.47 ms against 0.66 ms at 16).
+ROW_NODES = 12
+
 #: Up to this many output channels :func:`render_rows` evaluates each channel on its own (Z, A) plane.
 UNROLLED_CHANNELS = 8
 
@@ -203,7 +209,7 @@ UNROLLED_CHANNELS = 8
 # jax.jit, the model static: eqx.filter_jit cost 0.4 ms more per call (1.48 against 1.09 ms, 512 x 512 RGB)
 @functools.partial(jax.jit, static_argnames=("model", "n_points", "row_nodes"))
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
-                n_points: int = ROW_POINTS, row_nodes: int | None = 16) -> Float[Array, "Z A C"]:
+                n_points: int = ROW_POINTS, row_nodes: int | None = ROW_NODES) -> Float[Array, "Z A C"]:
     """Sky radiance on a grid whose rows share a view zenith (equirectangular panoramas, sky-view grids).
 
     Along a row of view zenith cosine ``mu_v`` the direction enters the single-scattering integrals
