@@ -36,7 +36,7 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import FitArgs, MSLinearization, residuals, zero_ms_linearization
+from ._least_squares import FitArgs, MSLinearization, residuals, sum_of_squares, zero_ms_linearization
 from ._observation import Observation
 from ._solve import MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, LSQSolution, make_solver, ms_update_arrays
 
@@ -108,8 +108,7 @@ def _batch_solver(name: str, rtol: float, atol: float):
 
 def _solve_one(theta0, args, solver, max_steps):
     sol = optx.least_squares(residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
-    r = residuals(sol.value, args)
-    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
+    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * sum_of_squares(residuals(sol.value, args))
 
 
 def _solve_many(theta0, args, solver, max_steps, width):

@@ -35,7 +35,7 @@ from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonic
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "make_args", "params_from_theta",
            "whitened_residuals", "robust_transform", "aod_residuals", "SITE_NAMES", "MSLinearization",
            "multiple_scattering_rows", "single_scattering_rows", "expanded_multiple_scattering",
-           "residuals_from_prediction", "zero_ms_linearization"]
+           "residuals_from_prediction", "zero_ms_linearization", "sum_of_squares"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
 #: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
@@ -265,3 +265,19 @@ def zero_ms_linearization(theta, shape) -> MSLinearization:
     theta = jnp.asarray(theta)
     jac_shape = tuple(shape[:-2]) + (theta.shape[-1],) + tuple(shape[-2:])
     return MSLinearization(theta, jnp.zeros(shape, theta.dtype), jnp.zeros(jac_shape, theta.dtype))
+
+
+def sum_of_squares(r: Float[Array, " N"]) -> Float[Array, ""]:
+    """``sum(r^2)`` of a 1-d residual (units of ``r`` squared), as a product with ones.
+
+    The one sum of squares of the fitting package (the costs the solvers report, the BFGS objective,
+    the log-probability). Same value as ``jnp.sum(r * r)``, but XLA on CPU fuses a plain ``sum`` into
+    the loop that produces the residual and runs it about 1.7x slower: the 200-band spectrum
+    log-probability of ``benchmarks.bench_mcmc``, vmapped over 1024 walkers in float64, took 20.9 us
+    per walker with ``jnp.sum`` and 12.1 us with this (the residual alone: 12.0 us).
+
+    Example:
+        >>> float(sum_of_squares(jnp.array([3.0, 4.0])))
+        25.0
+    """
+    return (r * r) @ jnp.ones(r.shape[-1], r.dtype)

@@ -64,7 +64,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import InputError
-from ._least_squares import FitArgs, residuals
+from ._least_squares import FitArgs, residuals, sum_of_squares
 
 __all__ = ["log_probability", "batched_log_probability", "run_emcee", "summarize_chain", "write_netcdf",
            "default_netcdf_path", "MIN_TAU_MULTIPLE", "SNAPSHOT_SECONDS", "SnapshotBackend", "SamplingInterrupted",
@@ -75,21 +75,10 @@ MIN_TAU_MULTIPLE = 50
 SNAPSHOT_SECONDS = 10.0
 
 
-def _sum_of_squares(r):
-    """``sum(r^2)`` of a 1-d residual, as a product with ones.
-
-    Same value as ``jnp.sum(r * r)``, but XLA on CPU fuses a plain ``sum`` into the loop that
-    produces the residual and runs it about 1.7x slower: the 200-band spectrum log-probability of
-    ``benchmarks.bench_mcmc``, vmapped over 1024 walkers in float64, takes 20.9 us per walker with
-    ``jnp.sum`` and 12.1 us with this (the residual alone: 12.0 us).
-    """
-    return (r * r) @ jnp.ones(r.shape[-1], r.dtype)
-
-
 def log_probability(theta, args: FitArgs, chi2_scale):
     """Log posterior (up to a constant) of one theta for a fit (module level)."""
     r = residuals(theta, args)
-    lp = args.free.log_prior(theta) - 0.5 * _sum_of_squares(r) / chi2_scale
+    lp = args.free.log_prior(theta) - 0.5 * sum_of_squares(r) / chi2_scale
     return jnp.where(jnp.isfinite(lp), lp, -jnp.inf)
 
 

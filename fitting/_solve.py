@@ -33,7 +33,7 @@ from ._errors import InputError
 from ._levenberg_marquardt import LevenbergMarquardt
 from ._least_squares import (FitArgs, MSLinearization, expanded_multiple_scattering, multiple_scattering_rows,
                              params_from_theta, residuals, residuals_from_prediction, single_scattering_rows,
-                             zero_ms_linearization)
+                             sum_of_squares, zero_ms_linearization)
 
 __all__ = ["solve", "SOLVERS", "result_message", "LSQSolution", "make_solver", "ms_linearization",
            "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE", "ms_update_arrays", "MAX_STEPS_CODE", "solve_arrays"]
@@ -42,8 +42,7 @@ SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
 
 
 def _half_sum_of_squares(theta, args):
-    r = residuals(theta, args)
-    return 0.5 * jnp.sum(r * r)
+    return 0.5 * sum_of_squares(residuals(theta, args))
 
 
 def result_message(result) -> str:
@@ -77,8 +76,7 @@ def _solve_impl(theta0, args, solver, max_steps):
         sol = optx.minimise(_half_sum_of_squares, solver, theta0, args=args, max_steps=max_steps, throw=False)
     else:
         sol = optx.least_squares(residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
-    r = residuals(sol.value, args)
-    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
+    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * sum_of_squares(residuals(sol.value, args))
 
 
 def solve_arrays(theta0, args, solver, max_steps):
@@ -102,7 +100,7 @@ def ms_update_arrays(theta, args):
     scale = args.obs.scale
     r_new = residuals_from_prediction(theta, single + expanded_multiple_scattering(theta, MSLinearization(theta, value, jac)) * scale, args)
     r_old = residuals_from_prediction(theta, single + expanded_multiple_scattering(theta, args.ms_linear) * scale, args)
-    return value, jac, 0.5 * jnp.sum(r_new * r_new), jnp.sqrt(jnp.sum((r_new - r_old) ** 2))
+    return value, jac, 0.5 * sum_of_squares(r_new), jnp.sqrt(sum_of_squares(r_new - r_old))
 
 
 def ms_linearization(theta, args: FitArgs):
