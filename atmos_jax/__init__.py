@@ -28,7 +28,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                    "DEFAULT_TABLE_WAVELENGTHS_NM", "DEFAULT_THETA_DEG", "DEFAULT_V_RANGE", "junge_mie_optics",),
     "_sos": ("diffuse_radiance_homogeneous", "diffuse_radiance_layered",),
     "_sos_tables": ("atmosphere_layers", "layer_altitudes", "MS_CONFIGS", "SOSConfig", "sos_config",),
-    "_skyview": ("build_skyview", "render_rows", "render_skyview", "ROW_NODES", "ROW_POINTS", "skyview_radiance", "SkyViewTable",),
+    "_skyview": ("build_skyview", "render_rows", "render_skyview", "ROW_POINTS", "skyview_radiance", "SkyViewTable",),
     "_camera": ("camera_from_dict", "CAMERA_FIELDS", "CAMERA_MODELS", "fisheye_defaults",),
     "_camera_frame": ("rotation_from_yaw_pitch_roll",),
     "_camera_response": ("CameraResponse",),
@@ -80,7 +80,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
                              DEFAULT_V_RANGE, junge_mie_optics)
     from ._sos import diffuse_radiance_homogeneous, diffuse_radiance_layered  # noqa: F401
     from ._sos_tables import atmosphere_layers, layer_altitudes, MS_CONFIGS, SOSConfig, sos_config  # noqa: F401
-    from ._skyview import build_skyview, render_rows, render_skyview, ROW_NODES, ROW_POINTS, skyview_radiance, SkyViewTable  # noqa: F401
+    from ._skyview import build_skyview, render_rows, render_skyview, ROW_POINTS, skyview_radiance, SkyViewTable  # noqa: F401
     from ._camera import camera_from_dict, CAMERA_FIELDS, CAMERA_MODELS, fisheye_defaults  # noqa: F401
     from ._camera_frame import rotation_from_yaw_pitch_roll  # noqa: F401
     from ._camera_response import CameraResponse  # noqa: F401

@@ -44,8 +44,7 @@ from ._fusion import materialize
 from ._numerics import float_array, safe_sqrt, sum_leading
 from ._view_nodes import path_lengths, view_nodes_node_major
 
-__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS",
-           "ROW_NODES"]
+__all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
 
 
 class SkyViewTable(eqx.Module):
@@ -197,11 +196,6 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azi
 #: Chebyshev points in ``q = view . sun`` per row of :func:`render_rows`.
 ROW_POINTS = 3
 
-#: View nodes per sample of :func:`render_rows` (its max error against the converged reference, 512 x 512 RGB,
-#: turbidity 3: 0.14 % / 0.19 % at sun zenith 50 / 85 deg, against 0.08 / 0.15 % at 16 nodes and 0.35 / 0.45 % at
-#: ``Model()``'s 8; the row table's build 0.47 ms against 0.66 ms at 16).
-ROW_NODES = 12
-
 #: Up to this many output channels :func:`render_rows` evaluates each channel on its own (Z, A) plane.
 UNROLLED_CHANNELS = 8
 
@@ -209,7 +203,7 @@ UNROLLED_CHANNELS = 8
 # jax.jit, the model static: eqx.filter_jit cost 0.4 ms more per call (1.48 against 1.09 ms, 512 x 512 RGB)
 @functools.partial(jax.jit, static_argnames=("model", "n_points", "row_nodes"))
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
-                n_points: int = ROW_POINTS, row_nodes: int | None = ROW_NODES) -> Float[Array, "Z A C"]:
+                n_points: int = ROW_POINTS, row_nodes: int | None = None) -> Float[Array, "Z A C"]:
     """Sky radiance on a grid whose rows share a view zenith (equirectangular panoramas, sky-view grids).
 
     Along a row of view zenith cosine ``mu_v`` the direction enters the single-scattering integrals
@@ -221,6 +215,10 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     ``view_dirs[i, j]`` are unit vectors (x east, y north, z up); row ``i``'s zenith is read from
     ``view_dirs[i, 0, 2]`` (every pixel of a row must share it). Single scattering only (as the
     sky-view table); units of :func:`sky_radiance`; below the horizon 0. Differentiable in ``params``.
+
+    The quadratic in ``q`` adds almost nothing to the quadrature's own error: against the converged
+    reference (512 x 512 RGB, turbidity 3, sun zenith 50 / 85 deg) the max error is 0.35 / 0.45 % at
+    ``Model()``'s 8 nodes (``render_directions``: 0.35 / 0.44 %), 0.14 / 0.19 % at 12, 0.08 / 0.15 % at 16.
 
     Example:
         >>> from atmos_jax import Model, Params, sun_direction, direction_from_angles

@@ -65,7 +65,7 @@ def variants(frame, sun, params):
             lambda d, s: aj.render_directions(d, s, params, aj.Model(), chunk_pixels=4096,
                                               radiance_fn=per_direction_sun)),
         "sky-view table (default)": table(),
-        f"render_rows (3 points in q per row, {aj.ROW_NODES} nodes)": (
+        f"render_rows (3 points in q per row, {aj.Model().nodes} nodes)": (
             lambda: aj.render_rows(frame.reshape(N_FRAME, N_FRAME, 3), sun, params, aj.Model()),
             lambda d, s: aj.render_rows(d, s, params, aj.Model())),
         "exp floor (8 x 3 x P exp + node sum)": (lambda: exp_floor(nodes), None),

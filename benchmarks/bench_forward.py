@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import atmos_jax as aj
-from atmos_jax import reference_model, render_directions, render_skyview, ROW_NODES
+from atmos_jax import reference_model, render_directions, render_skyview
 
 from . import hemisphere_dirs, timed
 
@@ -146,7 +146,7 @@ def run(quick: bool = False) -> dict:
     s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), jnp.float32)
     pp = p.astype(jnp.float32)
     first, med, ts = timed(lambda: aj.render_rows(v, s, pp, aj.Model()), repeats=9)
-    row = dict(label="render_rows (3 points in q per row)", geometry="spherical", nodes=ROW_NODES, spectral="rgb",
+    row = dict(label="render_rows (3 points in q per row)", geometry="spherical", nodes=aj.Model().nodes, spectral="rgb",
                n_bands=3, dtype="float32", density="exponential", frame_ms=med * 1e3, compile_s=first - med,
                times_ms=[t * 1e3 for t in ts])
     for sz in SUN_ZENITHS:
