@@ -12,9 +12,10 @@ in ``u = sqrt(mu_v)`` (nodes crowd the horizon, where the path integrals turn
 fastest) and in ``c = cos(phi)``, and interpolated bilinearly; the phase
 functions, which carry the aerosol forward peak around the sun, are evaluated
 exactly per pixel. Building the table is one forward-model call on
-``n_zenith x n_azimuth`` directions (at ``table_nodes`` view nodes, more than a
-direct render would afford); a lookup costs a few multiply-adds and four
-gathers per pixel.
+``n_zenith x 3`` directions (at ``table_nodes`` view nodes, more than a direct
+render would afford: each row at 3 Chebyshev points of ``cos(phi)``, its columns
+the quadratic through them); a lookup costs a few multiply-adds and two gathers
+of neighbouring entries per pixel.
 
 Limitations: single scattering (``multiple_scattering`` must be ``"none"``),
 phase functions evaluated with the table's parameters (rebuild the table when
@@ -45,6 +46,11 @@ from ._numerics import float_array, safe_sqrt, sum_leading
 from ._view_nodes import path_lengths, view_nodes_node_major
 
 __all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
+
+
+#: Chebyshev points in ``cos(phi)`` (equivalently ``q = view . sun``) per row of :func:`render_rows` and of the
+#: sky-view table's build.
+ROW_POINTS = 3
 
 
 class SkyViewTable(eqx.Module):
@@ -111,9 +117,33 @@ def _phase_free(view_dirs, sun_dir, params, model):
     return a_r, a_m
 
 
-def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int = 64,
-                  table_nodes: int | None = 16) -> SkyViewTable:
+def _row_coefficients(mu_v, sun_dir, params, model, n_points: int):
+    """(Z, n_points, 2C) coefficients ``c_k`` of ``A(cos phi) = sum_k c_k cos(phi)^k`` along rows of view zenith
+    cosine ``mu_v`` (Z,): ``A_R`` then ``A_M`` per channel, from ``n_points`` Chebyshev points of ``cos(phi)``."""
+    dtype = mu_v.dtype
+    n_rows = mu_v.shape[0]
+    sin_v = safe_sqrt(1.0 - mu_v * mu_v)
+    y = np.cos(np.pi * (np.arange(n_points) + 0.5) / n_points)  # Chebyshev points = cos(phi) of the samples
+    e, f = _sun_frame(sun_dir)
+    horiz = jnp.asarray(y, dtype)[:, None] * e + jnp.asarray(np.sqrt(1.0 - y * y), dtype)[:, None] * f  # (n, 2)
+    samples = jnp.concatenate([sin_v[:, None, None] * horiz[None], jnp.broadcast_to(mu_v[:, None, None],
+                                                                                    (n_rows, n_points, 1))], -1)
+    a_r, a_m = _phase_free(samples.reshape(-1, 3), sun_dir, params, model)  # (Z n, C)
+    both = jnp.concatenate([a_r, a_m], -1).reshape(n_rows, n_points, -1)
+    return jnp.einsum("kl,zlc->zkc", jnp.asarray(np.linalg.inv(np.vander(y, n_points, increasing=True)), dtype),
+                      both)
+
+
+def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int = 64,
+                  table_nodes: int | None = 16, n_points: int = ROW_POINTS) -> SkyViewTable:
     """Tabulate ``A_R``, ``A_M`` for ``sun_dir`` and ``params`` (jit-able; differentiable).
+
+    Each of the ``n_zenith`` rows is computed at ``n_points`` Chebyshev points of ``cos(phi)`` (as
+    :func:`render_rows`: the ``A`` are smooth in ``cos(phi)``) and its ``n_azimuth`` columns are the
+    polynomial through them, so the build costs ``n_zenith x n_points`` directions of the model, not
+    ``n_zenith x n_azimuth``. Against the converged reference (512 x 512 RGB, turbidity 3, sun zenith
+    50 / 85 deg) the 256 x 64 default misses by at most 0.084 / 0.30 %; 128 rows by 0.096 / 0.78 %
+    (the linear interpolation in ``sqrt(mu)`` near the horizon).
 
     Args:
         sun_dir: (3,) unit vector toward the sun; its dtype sets the table's.
@@ -121,6 +151,7 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int
             ``table_nodes`` unless that is None; ``integration`` must be quadrature).
         n_zenith: grid points in ``sqrt(mu_view)`` over [0, 1].
         n_azimuth: grid points in ``cos(phi)`` over [-1, 1].
+        n_points: Chebyshev points in ``cos(phi)`` per row (:data:`ROW_POINTS`).
     """
     if model.multiple_scattering != "none":
         raise NotImplementedError("the sky-view table holds single scattering only")
@@ -132,16 +163,12 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 128, n_azimuth: int
     dtype = sun_dir.dtype
     params = params.astype(dtype)
     u, c = _grid(n_zenith, n_azimuth, dtype)
-    e, f = _sun_frame(sun_dir)
-    mu = u * u
-    sin_z = jnp.sqrt(jnp.maximum(1.0 - mu * mu, 0.0))
-    s_phi = jnp.sqrt(jnp.maximum(1.0 - c * c, 0.0))
-    horiz = c[None, :, None] * e + s_phi[None, :, None] * f  # (1, na, 2)
-    d = jnp.concatenate([sin_z[:, None, None] * horiz, jnp.broadcast_to(mu[:, None, None], (n_zenith, n_azimuth, 1))],
-                        axis=-1).reshape(-1, 3)
-    a_r, a_m = _phase_free(d, sun_dir, params, model)
-    shape = (n_zenith, n_azimuth, a_r.shape[-1])
-    return SkyViewTable(a_r.reshape(shape), a_m.reshape(shape), sun_dir, params, model)
+    coef = _row_coefficients(u * u, sun_dir, params, model, n_points)  # (nz, k, 2C)
+    acc = coef[:, n_points - 1][:, None, :]
+    for k in range(n_points - 2, -1, -1):
+        acc = acc * c[None, :, None] + coef[:, k][:, None, :]  # (nz, na, 2C)
+    C = acc.shape[-1] // 2
+    return SkyViewTable(acc[..., :C], acc[..., C:], sun_dir, params, model)
 
 
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
@@ -171,7 +198,9 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     above = mu >= -HORIZON_TOLERANCE
     pr, pm = jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
     k, tu, tc, pr, pm = materialize((k, tu, tc, pr, pm), table.sun_dir[2])
-    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
+    # the table itself materialised too: built by elementwise ops (the quadratic in cos(phi)), it was fused into
+    # the gathers and recomputed per gathered element (build + lookup 8.1 against 5.4 ms, 512 x 512 RGB)
+    both = materialize(jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C), table.sun_dir[2])
     pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
     lo, hi = pair(k), pair(k + na)
     g00, g01, g10, g11 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
@@ -182,19 +211,16 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
 
 
 @functools.partial(jax.jit, static_argnames=("model", "n_zenith", "n_azimuth", "table_nodes"))
-def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 128, n_azimuth: int = 64,
+def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 256, n_azimuth: int = 64,
                    table_nodes: int | None = 16):
     """Build the table and look every direction up, in one jitted call (the cost a frame pays).
 
     ``jax.jit`` with the model and sizes static (``eqx.filter_jit``'s dispatch cost about 0.4 ms a
-    call more, a third of a 512 x 512 :func:`render_rows` frame)."""
+    call more, a third of a 512 x 512 :func:`render_rows` frame). Sizes as :func:`build_skyview`."""
     table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
     return skyview_radiance(table, view_dirs)
 
 
-
-#: Chebyshev points in ``q = view . sun`` per row of :func:`render_rows`.
-ROW_POINTS = 3
 
 #: Up to this many output channels :func:`render_rows` evaluates each channel on its own (Z, A) plane.
 UNROLLED_CHANNELS = 8
@@ -236,21 +262,12 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     dtype = view_dirs.dtype
     sun_dir = jnp.asarray(sun_dir, dtype)
     params = params.astype(dtype)
-    n_rows = view_dirs.shape[0]
     mu_v = jnp.clip(view_dirs[:, 0, 2], -1.0, 1.0)  # (Z,)
     sin_v = safe_sqrt(1.0 - mu_v * mu_v)
     mu_s = jnp.clip(sun_dir[2], -1.0, 1.0)
     sin_s = safe_sqrt(1.0 - mu_s * mu_s)
-    y = np.cos(np.pi * (np.arange(n_points) + 0.5) / n_points)  # Chebyshev points = cos(phi) of the samples
-    e, f = _sun_frame(sun_dir)
-    c = jnp.asarray(y, dtype)
-    horiz = c[:, None] * e + jnp.asarray(np.sqrt(1.0 - y * y), dtype)[:, None] * f  # (n, 2)
-    samples = jnp.concatenate([sin_v[:, None, None] * horiz[None], jnp.broadcast_to(mu_v[:, None, None],
-                                                                                    (n_rows, n_points, 1))], -1)
-    a_r, a_m = _phase_free(samples.reshape(-1, 3), sun_dir, params, model)  # (Z n, C)
-    both = jnp.concatenate([a_r, a_m], -1).reshape(n_rows, n_points, -1)
-    coef = jnp.einsum("kl,zlc->zkc", jnp.asarray(np.linalg.inv(np.vander(y, n_points, increasing=True)), dtype),
-                      both)  # (Z, k, 2C): A = sum_k coef_k cos(phi)^k
+    coef = _row_coefficients(mu_v, sun_dir, params, model, n_points)  # (Z, k, 2C): A = sum_k coef_k cos(phi)^k
+    C = coef.shape[-1] // 2
     mid = mu_v * mu_s  # q = mid + half cos(phi)
     inv_half = 1.0 / jnp.maximum(sin_v * sin_s, 1e-6)
     # per pixel: elementwise products rather than a (Z, A, 3) @ (3,) dot, and every channel's Horner chain
@@ -261,7 +278,6 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     pr, pm = phase_values(q.reshape(-1), params, model)
     pr, pm = pr.reshape(q.shape), pm.reshape(q.shape)
     above = view_dirs[..., 2] >= -HORIZON_TOLERANCE
-    C = a_r.shape[-1]
 
     def horner(c, x):  # sum_k c[:, k] x^k for row coefficients c (Z, k, ...) broadcasting against x
         acc = c[:, n_points - 1]

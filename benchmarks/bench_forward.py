@@ -121,7 +121,7 @@ def run(quick: bool = False) -> dict:
         print(f"  forward {label:22s} n={model.nodes:3d} {dt}: {row['frame_ms']:8.1f} ms  compile {row['compile_s']:.2f} s"
               f"  max err {row['sz50_dome_max']:.2e} / {row['sz85_dome_max']:.2e}", flush=True)
     # precomputed sky-view table: table build + lookup, one jitted call per frame
-    for nz, na, tn in ((64, 32, 16), (128, 64, 16)):
+    for nz, na, tn in ((128, 64, 16), (256, 64, 16)):
         model = aj.Model()
         v = jnp.asarray(frame, jnp.float32)
         s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), jnp.float32)
