@@ -86,7 +86,8 @@ def markdown(res: dict, meta: dict) -> str:
           "(the machine was shared with other jobs: times are upper bounds).", "",
           f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s, {meta['date']})."]
     for r in meta.get("reruns", []):
-        L.append(f"Rerun and merged: {', '.join(r['sections'])} (`{r['command']}`, {r['wall_s']:.0f} s, {r['date']}; "
+        cpu = f" on {r['cpu']}" if r.get("cpu") and r["cpu"] != m["cpu"] else ""  # a rerun may land on another VM
+        L.append(f"Rerun and merged: {', '.join(r['sections'])} (`{r['command']}`, {r['wall_s']:.0f} s, {r['date']}{cpu}; "
                  f"load average at start {r.get('load_average')}).")
     L.append("")
     L += ["## Targets", "", "| target | measured | status | note |", "|---|---|---|---|"]
@@ -227,6 +228,7 @@ def main(argv=None):
         old = json.loads((RESULTS / f"benchmarks{suffix}.json").read_text())
         reruns = list(old["meta"].get("reruns", [])) + [dict(sections=sorted(res), command=command + " --merge",
                                                             date=meta["date"], wall_s=meta["wall_s"],
+                                                            cpu=meta["machine"]["cpu"],
                                                             load_average=meta["machine"].get("load_average_at_start"))]
         res = {**old["results"], **res}
         meta = dict(old["meta"], reruns=reruns)
