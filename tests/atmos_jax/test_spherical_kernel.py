@@ -85,3 +85,30 @@ def test_gradient_matches_finite_differences_and_float32_runs():
 
 def eqx_replace(p, name, value):
     return eqx.tree_at(lambda q: getattr(q, name), p, jnp.asarray(value))
+
+
+# frozen nodes (the fits' Jacobian) on the default kernel; moving nodes (every tangent branch) on the general one;
+# the default kernel's reverse mode with moving nodes: test_gradient_matches_finite_differences_and_float32_runs
+@pytest.mark.parametrize("geometry, differentiate_nodes", [("spherical", False), ("plane-parallel", True)])
+def test_band_sums_jvp_forward_equals_reverse_and_finite_differences(geometry, differentiate_nodes):
+    # the node sums' custom JVP (moments once per extinction tangent; symbolic zeros skipped for frozen nodes):
+    # forward mode (jacfwd, as fits use) must equal reverse mode (its transpose) and, with the nodes moving,
+    # central differences; frozen nodes stay within the quadrature's error of them
+    sun = jnp.asarray(aj.sun_direction(50.0, 120.0))
+    v = jnp.asarray(VIEWS[::5])
+    model = aj.Model(geometry=geometry, differentiate_nodes=differentiate_nodes)
+    theta0 = jnp.asarray([1.3, 4.0, 0.035, 1.2])  # c (1e-16), v, p_n, aerosol scale height (km)
+
+    def radiance(theta):
+        p = aj.Params(c=theta[0] * 1e-16, v=theta[1], p_n=theta[2], aerosol_scale_height=theta[3] * 1e3)
+        return aj.sky_radiance(v, sun, p, model).reshape(-1)
+
+    fwd = np.asarray(jax.jit(jax.jacfwd(radiance))(theta0))
+    rev = np.asarray(jax.jit(jax.jacrev(radiance))(theta0))
+    scale = np.abs(fwd).max(axis=0)
+    assert np.all(scale > 0)
+    np.testing.assert_allclose(fwd / scale, rev / scale, atol=1e-12)
+    f = jax.jit(radiance)
+    fd = np.stack([(np.asarray(f(theta0.at[i].mul(1 + 1e-6))) - np.asarray(f(theta0.at[i].mul(1 - 1e-6))))
+                   / (2e-6 * float(theta0[i])) for i in range(4)], -1)
+    np.testing.assert_allclose(fwd / scale, fd / scale, atol=1e-6 if differentiate_nodes else 2e-3)
