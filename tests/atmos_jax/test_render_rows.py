@@ -21,12 +21,12 @@ GRID = jnp.asarray(np.asarray(aj.direction_from_angles(Z, A)), jnp.float32)
 def test_rows_match_the_direct_model_and_the_horizon_is_dark(model):
     p = aj.Params.from_turbidity(3.0).astype(jnp.float32)
     rows = np.asarray(render_rows(GRID, SUN, p, model))
-    direct = np.asarray(aj.render_directions(GRID, SUN, p, model.replace(nodes=16)))
+    direct = np.asarray(aj.render_directions(GRID, SUN, p, model))  # the same model: the same answer
     above = np.asarray(GRID[..., 2]) >= 0
     assert rows.shape == direct.shape and (rows >= 0).all()
     np.testing.assert_array_equal(rows[~above], 0.0)
     rel = np.abs(rows[above] / direct[above] - 1.0)
-    assert rel.max() < 2e-3, rel.max()
+    assert rel.max() < 2e-5, rel.max()  # measured 1.0e-6 (float32), the quadratic in q adds nothing visible
 
 
 def test_gradient_is_finite_and_single_scattering_only():
