@@ -34,6 +34,7 @@ __all__ = [
     "inscattering_plane_parallel_layers",
     "inscattering_quadrature",
     "inscattering_spherical",
+    "band_sums",
     "TILE_PIXELS",
     "HORIZON_TOLERANCE",
 ]
@@ -196,7 +197,7 @@ def inscattering_quadrature(
     wr = rho_r * w
     wm = rho_m * w
     if extra_sun_tau is None:
-        sum_r, sum_m = _band_sums(ext_r, ext_m, wr, wm, l_r, l_m)  # (B, P)
+        sum_r, sum_m = band_sums(ext_r, ext_m, wr, wm, l_r, l_m)  # (B, P)
     else:
         tau = ext_r[:, None, None] * l_r + ext_m[:, None, None] * l_m + jnp.transpose(extra_sun_tau, (2, 1, 0))
         trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)  # (n, B, P)
@@ -274,7 +275,7 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
     # them into buffers with _fusion.materialize measured 8-10 % slower at 6 and 8 nodes, 512 x 512 RGB)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
                                                          view_m + sun_m))
-    sum_r, sum_m = _band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m)  # (B, P)
+    sum_r, sum_m = band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m)  # (B, P)
     return sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m
 
 
@@ -284,7 +285,7 @@ def _transmittance(ext_r, ext_m, tau_r, tau_m):
 
 
 @jax.custom_jvp
-def _band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m):
+def band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m):
     """``(sum_n wr T, sum_n wm T)``, (B, P) each, with ``T = exp(-min(ext_r tau_r + ext_m tau_m, 80))`` at the
     nodes: ``ext_*`` (B,) extinction coefficients (1/m), ``w*`` (n, P) density-weighted quadrature weights (m),
     ``tau_*`` (n, P) columns (m) of the two species.
@@ -302,7 +303,7 @@ def _is_zero(t):
     return isinstance(t, jax.custom_derivatives.SymbolicZero)
 
 
-def _band_sums_jvp(primals, tangents):
+def _node_sums_jvp(primals, tangents):
     ext_r, ext_m, wr, wm, tau_r, tau_m = primals
     d_er, d_em, d_wr, d_wm, d_tr, d_tm = tangents
     tau, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
@@ -332,7 +333,7 @@ def _band_sums_jvp(primals, tangents):
     return out, (t_r, t_m)
 
 
-_band_sums.defjvp(_band_sums_jvp, symbolic_zeros=True)
+band_sums.defjvp(_node_sums_jvp, symbolic_zeros=True)
 
 
 def inscattering_spherical(

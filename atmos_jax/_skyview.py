@@ -42,7 +42,8 @@ from jaxtyping import Array, Float
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
 from ._fusion import materialize
-from ._numerics import float_array, safe_sqrt, sum_leading
+from ._integrate import band_sums
+from ._numerics import float_array, safe_sqrt
 from ._view_nodes import path_lengths, view_nodes_node_major
 
 __all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
@@ -97,10 +98,8 @@ def _phase_free(view_dirs, sun_dir, params, model):
     nodes = view_nodes_node_major(mu_v, cos_t, sun_dir[2], hr, model.nodes, spherical, jnp.min(ext_r),
                                   jnp.min(ext_m), hm)
     rho_r, rho_m, l_r, l_m = path_lengths(nodes, mu_v, hr, hm, spherical, "chapman", model.sun_nodes)
-    tau = ext_r[:, None, None] * l_r + ext_m[:, None, None] * l_m
-    trans = jnp.moveaxis(jnp.exp(-jnp.minimum(tau, 80.0)), 1, 0)
-    a_r = (sum_leading((rho_r * nodes.w)[:, None, :] * trans) * sca_r[:, None]).T  # (P, B)
-    a_m = (sum_leading((rho_m * nodes.w)[:, None, :] * trans) * sca_m[:, None]).T
+    sum_r, sum_m = band_sums(ext_r, ext_m, rho_r * nodes.w, rho_m * nodes.w, l_r, l_m)  # (B, P)
+    a_r, a_m = (sum_r * sca_r[:, None]).T, (sum_m * sca_m[:, None]).T  # (P, B)
     band = jnp.ones_like(wavelength_m)
     tau_o3 = ozone_tau(params, model, dtype)
     if tau_o3 is not None:
@@ -197,10 +196,10 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     pr, pm = phase_values(cos_t, table.params, table.model)
     above = mu >= -HORIZON_TOLERANCE
     pr, pm = jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
-    k, tu, tc, pr, pm = materialize((k, tu, tc, pr, pm), table.sun_dir[2])
-    # the table itself materialised too: built by elementwise ops (the quadratic in cos(phi)), it was fused into
-    # the gathers and recomputed per gathered element (build + lookup 8.1 against 5.4 ms, 512 x 512 RGB)
-    both = materialize(jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C), table.sun_dir[2])
+    # the table materialised too: built by elementwise ops (the quadratic in cos(phi)), it was fused into the
+    # gathers and recomputed per gathered element (build + lookup 8.1 against 5.4 ms, 512 x 512 RGB)
+    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
+    k, tu, tc, pr, pm, both = materialize((k, tu, tc, pr, pm, both), table.sun_dir[2])
     pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
     lo, hi = pair(k), pair(k + na)
     g00, g01, g10, g11 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
