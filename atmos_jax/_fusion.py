@@ -6,8 +6,8 @@ producer for every gathered element. On CPU ``jax.lax.optimization_barrier`` doe
 whose predicate XLA cannot fold, with the identity in the branch that is taken, makes XLA
 compute its operands once and store them.
 
-Measured (512 x 512 sky-view lookup, 2-core CPU, float32): the pixel indices, weights and phase
-functions fused into the four gathers took 9.4 ms; materialised first, 3.6 ms.
+Measured (``python -m benchmarks.bench_ab``, 512 x 512 RGB float32, 2-core CPU): the sky-view table's
+build + lookup with its per-pixel values and table materialised 4.29 ms, fused into the gathers 8.42 ms.
 """
 
 from __future__ import annotations

@@ -272,7 +272,7 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
 
     sun_r, sun_m = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, exact, (nodes.h, nodes.mu_sun, rho_r, rho_m))
     # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; forcing
-    # them into buffers with _fusion.materialize measured 8-10 % slower at 6 and 8 nodes, 512 x 512 RGB)
+    # them into buffers with _fusion.materialize was slower in an ad-hoc A/B, so it stays a barrier)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
                                                          view_m + sun_m))
     sum_r, sum_m = band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m)  # (B, P)
@@ -293,7 +293,8 @@ def band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m):
     Its JVP (symbolic zeros skipped) takes an extinction tangent through the moments ``sum_n w T tau_i``,
     computed once for any number of tangents: a fit's Jacobian (view nodes frozen, so ``w`` and ``tau``
     have none) then costs (B, P) work per parameter instead of (n, B, P). jax.jacfwd of the 5-parameter
-    64 x 64 x 3 float64 benchmark: 5.15 against 6.92 ms, values equal to 2e-16 (alternating runs).
+    64 x 64 x 3 float64 benchmark: 4.17 against 4.48 ms for plain autodiff, Jacobians equal to 2e-16
+    (``python -m benchmarks.bench_ab``).
     """
     _, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
     return sum_leading(wr[:, None, :] * trans), sum_leading(wm[:, None, :] * trans)

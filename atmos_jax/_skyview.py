@@ -175,7 +175,8 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
 
     The per-pixel indices, weights and phase values are materialised (``_fusion.materialize``)
     before the gathers (two, of two neighbouring entries each): fused into them, XLA on CPU
-    recomputed them per gathered element (9.4 ms against 2.6 ms for a 512 x 512 RGB lookup).
+    recomputed them per gathered element (with the build: 4.29 against 8.42 ms for 512 x 512 RGB,
+    ``python -m benchmarks.bench_ab``).
     """
     view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
     batch = view_dirs.shape[:-1]
@@ -197,7 +198,7 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     above = mu >= -HORIZON_TOLERANCE
     pr, pm = jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
     # the table materialised too: built by elementwise ops (the quadratic in cos(phi)), it was fused into the
-    # gathers and recomputed per gathered element (build + lookup 8.1 against 5.4 ms, 512 x 512 RGB)
+    # gathers and recomputed per gathered element
     both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
     k, tu, tc, pr, pm, both = materialize((k, tu, tc, pr, pm, both), table.sun_dir[2])
     pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
@@ -214,8 +215,8 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 256, n_azi
                    table_nodes: int | None = 16):
     """Build the table and look every direction up, in one jitted call (the cost a frame pays).
 
-    ``jax.jit`` with the model and sizes static (``eqx.filter_jit``'s dispatch cost about 0.4 ms a
-    call more, a third of a 512 x 512 :func:`render_rows` frame). Sizes as :func:`build_skyview`."""
+    ``jax.jit`` with the model and sizes static, as :func:`render_rows` (``eqx.filter_jit`` cost it 0.8 ms more
+    per 512 x 512 frame). Sizes as :func:`build_skyview`."""
     table = build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
     return skyview_radiance(table, view_dirs)
 
@@ -225,7 +226,8 @@ def render_skyview(view_dirs, sun_dir, params, model, n_zenith: int = 256, n_azi
 UNROLLED_CHANNELS = 8
 
 
-# jax.jit, the model static: eqx.filter_jit cost 0.4 ms more per call (1.48 against 1.09 ms, 512 x 512 RGB)
+# jax.jit, the model static: eqx.filter_jit cost 0.8 ms more per call (1.98 against 1.17 ms, 512 x 512 RGB,
+# python -m benchmarks.bench_ab)
 @functools.partial(jax.jit, static_argnames=("model", "n_points", "row_nodes"))
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
                 n_points: int = ROW_POINTS, row_nodes: int | None = None) -> Float[Array, "Z A C"]:
