@@ -6,8 +6,8 @@ producer for every gathered element. On CPU ``jax.lax.optimization_barrier`` doe
 whose predicate XLA cannot fold, with the identity in the branch that is taken, makes XLA
 compute its operands once and store them.
 
-Measured (``python -m benchmarks.bench_ab``, 512 x 512 RGB float32, 2-core CPU): the sky-view table's
-build + lookup with its per-pixel values and table materialised 4.29 ms, fused into the gathers 8.42 ms.
+Measured ad hoc (the module patched, alternating in one process; 512 x 512 RGB float32, 2-core CPU): the
+sky-view table's build + lookup with its per-pixel values and table materialised 4.29 ms, fused 8.42 ms.
 """
 
 from __future__ import annotations

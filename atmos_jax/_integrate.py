@@ -294,7 +294,7 @@ def band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m):
     computed once for any number of tangents: a fit's Jacobian (view nodes frozen, so ``w`` and ``tau``
     have none) then costs (B, P) work per parameter instead of (n, B, P). jax.jacfwd of the 5-parameter
     64 x 64 x 3 float64 benchmark: 4.17 against 4.48 ms for plain autodiff, Jacobians equal to 2e-16
-    (``python -m benchmarks.bench_ab``).
+    (ad hoc, the module patched, alternating in one process).
     """
     _, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
     return sum_leading(wr[:, None, :] * trans), sum_leading(wm[:, None, :] * trans)

@@ -175,8 +175,8 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
 
     The per-pixel indices, weights and phase values are materialised (``_fusion.materialize``)
     before the gathers (two, of two neighbouring entries each): fused into them, XLA on CPU
-    recomputed them per gathered element (with the build: 4.29 against 8.42 ms for 512 x 512 RGB,
-    ``python -m benchmarks.bench_ab``).
+    recomputed them per gathered element (with the build: 4.29 against 8.42 ms for 512 x 512 RGB, ad hoc,
+    alternating in one process).
     """
     view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
     batch = view_dirs.shape[:-1]
@@ -227,7 +227,7 @@ UNROLLED_CHANNELS = 8
 
 
 # jax.jit, the model static: eqx.filter_jit cost 0.8 ms more per call (1.98 against 1.17 ms, 512 x 512 RGB,
-# python -m benchmarks.bench_ab)
+# ad hoc, alternating in one process)
 @functools.partial(jax.jit, static_argnames=("model", "n_points", "row_nodes"))
 def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], params, model, *,
                 n_points: int = ROW_POINTS, row_nodes: int | None = None) -> Float[Array, "Z A C"]:
