@@ -19,8 +19,10 @@ from ._constants import EARTH_RADIUS_M, HORIZON_TOLERANCE, PLANE_PARALLEL_MU_MIN
 from ._numerics import one_minus_exp_over_x, sum_leading
 from ._view_nodes import (
     FIT_MU_MIN,
-    fitted_sun_lengths,
+    evaluate_sun_path_fit,
+    local_sun_cosine_bounds,
     path_lengths,
+    sun_path_fit,
     sun_lengths_spherical,
     top_lengths_up,
     view_nodes,
@@ -241,8 +243,11 @@ def _map_pixel_tiles(fn, per_pixel, tile_pixels: int, axis: int = 0):
 
 
 def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
-                    n_nodes):
-    """:func:`inscattering_spherical` on one tile: (B, P) radiance, channel-major."""
+                    sun_fit, n_nodes):
+    """:func:`inscattering_spherical` on one tile: (B, P) radiance, channel-major.
+
+    ``sun_fit``: the frame's sun-path fit (:func:`sun_path_fit`), or None for the exact Chapman sun path.
+    """
     R = EARTH_RADIUS_M
     h_c, k_r, k_m, h_m = placement
     nodes = view_nodes_node_major(mu_view, cos_theta, mu_sun, h_c, n_nodes, True, k_r, k_m, h_m)
@@ -257,20 +262,11 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
     tops_r, tops_m = top_lengths_up(R + nodes.h, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
     view_r = jnp.maximum(top0_r - tops_r, 0.0)
     view_m = jnp.maximum(top0_m - tops_m, 0.0)
-    geometry = jax.lax.stop_gradient(nodes.mu_sun)
-    mu_lo, mu_hi = jnp.min(geometry), jnp.max(geometry)
-
-    def fitted(ops):
-        h, m, rho_r, rho_m = ops
-        lo = jnp.maximum(mu_lo, FIT_MU_MIN)
-        hi = jnp.maximum(mu_hi, lo + 1e-3)
-        return fitted_sun_lengths(h, 1.0 / jnp.maximum(m, lo), rho_r, rho_m, H_r, H_m, lo, hi)
-
-    def exact(ops):
-        h, m, rho_r, rho_m = ops
-        return sun_lengths_spherical(R + h, m, rho_r, rho_m, H_r, H_m, nodes.sun_up)
-
-    sun_r, sun_m = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, exact, (nodes.h, nodes.mu_sun, rho_r, rho_m))
+    if sun_fit is None:
+        sun_r, sun_m = sun_lengths_spherical(R + nodes.h, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
+    else:  # the local sun cosines lie in the fit's range (local_sun_cosine_bounds); the clip guards rounding
+        inv_mu = 1.0 / jnp.maximum(nodes.mu_sun, sun_fit[4])
+        sun_r, sun_m = evaluate_sun_path_fit(sun_fit[:4], nodes.h, inv_mu, rho_r, rho_m, H_r, H_m)
     # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; forcing
     # them into buffers with _fusion.materialize was slower in an ad-hoc A/B, so it stays a barrier)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
@@ -360,9 +356,10 @@ def inscattering_spherical(
     (spherical, ``sun_path="chapman"``, one sun ``mu_sun``; the same values to the sun-path fit's
     1e-5), computed with
 
-    * the sun-path columns from a 2 x 3 Chebyshev fit of the Chapman function over the local sun
-      zenith cosines the tile's nodes cover (``fitted_sun_lengths``; the exact Chapman form where the
-      sun is lower than ``FIT_MU_MIN`` somewhere on a tile's rays);
+    * the sun-path columns from a 2 x 3 Chebyshev fit of the Chapman function (``sun_path_fit``), built
+      once per call over every local sun zenith cosine a ray from the ground can meet below the top of
+      the atmosphere (``local_sun_cosine_bounds``: the sun's zenith angle +- 10.1 deg); the exact
+      Chapman form when that range reaches below ``FIT_MU_MIN`` (a sun lower than 68.4 deg);
     * the channel-independent node quantities computed once per node, then every band in one pass of
       ``exp`` over (nodes, bands, pixels);
     * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
@@ -375,11 +372,24 @@ def inscattering_spherical(
     placement = (height_r, jnp.min(ext_r), jnp.min(ext_m), height_m)
     if not differentiate_nodes:
         placement = jax.lax.stop_gradient(placement)
-    consts = (jnp.asarray(mu_sun, dtype), sca_r, sca_m, ext_r, ext_m, height_r, height_m, placement, n_nodes)
+    mu_sun = jnp.asarray(mu_sun, dtype)
+    consts = (mu_sun, sca_r, sca_m, ext_r, ext_m, height_r, height_m, placement)
     per_pixel = (mu_view, cos_theta, phase_r, phase_m)
-    if n <= 2 * tile_pixels:
-        out = _spherical_tile(*per_pixel, *consts)
-    else:  # (..., P) arrays, (B, P) result
-        out = _map_pixel_tiles(lambda a: _spherical_tile(*a, *consts), per_pixel, tile_pixels, axis=-1)
+    # the sun-path fit, once per frame, over every local sun cosine the frame's rays can reach (geometry only: under
+    # vmap over parameters the choice stays a real branch)
+    mu_lo, mu_hi = local_sun_cosine_bounds(jax.lax.stop_gradient(mu_sun))
+
+    def frame(sun_fit):
+        if n <= 2 * tile_pixels:
+            return _spherical_tile(*per_pixel, *consts, sun_fit, n_nodes)
+        # (..., P) arrays, (B, P) result
+        return _map_pixel_tiles(lambda a: _spherical_tile(*a, *consts, sun_fit, n_nodes), per_pixel, tile_pixels,
+                                axis=-1)
+
+    def fitted(operands):
+        lo = jnp.maximum(mu_lo, FIT_MU_MIN)
+        return frame(sun_path_fit(height_r, height_m, lo, jnp.maximum(mu_hi, lo + 1e-3), dtype) + (lo,))
+
+    out = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, lambda operands: frame(None), None)
     out = out.T.astype(dtype)
     return jnp.where((mu_view >= -HORIZON_TOLERANCE)[:, None], out, 0.0)

@@ -20,6 +20,7 @@ __all__ = [
     "arcsin_unit",
     "safe_pow",
     "one_minus_exp_over_x",
+    "log_one_minus",
     "tiny_for",
     "float_array",
     "sum_leading",
@@ -151,3 +152,25 @@ def one_minus_exp_over_x(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     xs = jnp.where(small, 1.0, x)
     series = 1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0
     return jnp.where(small, series, -jnp.expm1(-xs) / xs)
+
+
+def log_one_minus(y: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``log(1 - y)`` for ``y < 1`` to the accuracy of ``log1p(-y)`` at the cost of one ``log`` (dimensionless).
+
+    ``u = 1 - y`` is rounded; its rounding error ``e = (1 - u) - y`` is exact (Sterbenz), so
+    ``log(1 - y) = log(u + e) = log(u) + e / u + O(e^2)``, and ``e / u`` is taken as ``e (1 + y)``
+    (``e`` matters only where ``y`` is small). Relative error below 2e-7 in float32 and 3e-16 in
+    float64 over ``y`` in [1e-12, 0.98] (tests/atmos_jax/test_numerics.py, under jit, so a
+    compiler that simplified ``(1 - u) - y`` to 0 would fail it). XLA on CPU lowers ``log1p`` to
+    about twice the work of ``log``: the view-node map's two ``log1p`` per node were a sixth of the
+    default spherical kernel's time (ad hoc, 512 x 512 RGB float32, this session's 2-core VM).
+    ``y = 1`` gives ``-inf``, as ``log1p(-1)``.
+
+    Example:
+        >>> round(float(log_one_minus(jnp.float32(1e-9))) * 1e9, 6)
+        -1.0
+    """
+    y = jnp.asarray(y)
+    u = 1.0 - y
+    rounding = (1.0 - u) - y
+    return jnp.log(u) + rounding * (1.0 + y)

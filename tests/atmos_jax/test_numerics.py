@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from atmos_jax._numerics import arcsin_unit
+from atmos_jax._numerics import arcsin_unit, log_one_minus
 
 
 def test_arcsin_unit_matches_arcsin_and_its_gradient_is_finite_at_the_edges():
@@ -17,3 +17,18 @@ def test_arcsin_unit_matches_arcsin_and_its_gradient_is_finite_at_the_edges():
     grad = jax.vmap(jax.grad(arcsin_unit))(jnp.asarray([0.0, 0.3, 0.9, 1.0]))
     assert np.isfinite(np.asarray(grad)).all()
     np.testing.assert_allclose(np.asarray(grad[1:3]), 1.0 / np.sqrt(1.0 - np.array([0.3, 0.9]) ** 2), rtol=2e-6)
+
+
+def test_log_one_minus_is_as_accurate_as_log1p_under_jit_and_differentiates():
+    y = np.concatenate([np.logspace(-12, np.log10(0.98), 4001), np.linspace(0.0, 0.98, 4001)])
+    fn = jax.jit(log_one_minus)  # under jit, as the node map uses it: a simplified-away correction fails here
+    for dtype, tol in ((np.float32, 2e-7), (np.float64, 3e-16)):
+        yd = y.astype(dtype)
+        exact = np.log1p(-yd.astype(np.float64))
+        got = np.asarray(fn(jnp.asarray(yd)), np.float64)
+        assert got.dtype == np.float64 and fn(jnp.asarray(yd)).dtype == dtype
+        rel = np.abs(got - exact) / np.maximum(np.abs(exact), 1e-300)
+        assert rel.max() < tol, (dtype, rel.max())
+    grad = np.asarray(jax.jit(jax.vmap(jax.grad(log_one_minus)))(jnp.asarray([0.0, 1e-9, 0.5, 0.98])))
+    np.testing.assert_allclose(grad, -1.0 / (1.0 - np.array([0.0, 1e-9, 0.5, 0.98])), rtol=1e-12)
+    assert float(log_one_minus(1.0)) == -np.inf

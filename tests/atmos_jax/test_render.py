@@ -135,11 +135,12 @@ def test_chunks_below_the_horizon_are_skipped_with_the_same_result_and_gradient(
     p = Params.from_turbidity(3.0)
     skipped = render(cam, sun, p, model, chunk_pixels=16)
     computed = render(cam, sun, p, model, chunk_pixels=16, radiance_fn=sky_radiance)  # custom fn: never skipped
-    np.testing.assert_array_equal(np.asarray(skipped), np.asarray(computed))
+    # equal to rounding: the two programs are compiled apart, and XLA may fuse (and so round) them differently
+    np.testing.assert_allclose(np.asarray(skipped), np.asarray(computed), rtol=1e-14, atol=0)
     assert np.asarray(skipped)[:4].max() > 0 and np.asarray(skipped)[4:].max() == 0
     dirs = cam.directions()
-    np.testing.assert_array_equal(np.asarray(render_directions(dirs, sun, p, model, chunk_pixels=16)),
-                                  np.asarray(skipped))
+    np.testing.assert_allclose(np.asarray(render_directions(dirs, sun, p, model, chunk_pixels=16)),
+                               np.asarray(skipped), rtol=1e-14, atol=0)
     g1 = jax.grad(lambda q: jnp.sum(render(cam, sun, q, model, chunk_pixels=16)))(p)
     g2 = jax.grad(lambda q: jnp.sum(render(cam, sun, q, model, chunk_pixels=16, radiance_fn=sky_radiance)))(p)
     np.testing.assert_allclose(float(g1.c), float(g2.c), rtol=1e-12)
