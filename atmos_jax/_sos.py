@@ -29,9 +29,10 @@ Method (scalar radiative transfer, Chandrasekhar 1950; Lenoble 1985, ch. 6):
   ``I_n r / (1 - r)`` with ``r = |I_n| / |I_(n-1)|`` per band and mode.
 * The ground-level diffuse radiance of orders >= 2 is obtained by
   source-function integration on ``n_out`` fixed view elevations
-  (uniform in elevation, horizon to zenith), then linearly interpolated to each
-  requested view elevation and summed over ``cos(m phi)``.
-* Non-negativity (a documented correction, ``_to_directions``): the azimuth
+  (uniform in elevation, horizon to zenith), summed over ``cos(m phi)`` on a
+  1-degree grid of azimuths and interpolated bilinearly to each requested view
+  (``atmos_jax._sos_views.field_at_views``).
+* Non-negativity (a documented correction, ``field_at_views``): the azimuth
   series stops at ``n_modes`` (``sos``: 8, ``sos-fast``: 4) while the scaled
   phase function has ``2 n_streams`` Legendre terms (16, 8). For strongly
   forward-scattering, hazy skies with a low sun (g >= 0.9, AOD(550) >= 0.8,
@@ -84,8 +85,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import arcsin_unit, one_minus_exp_over_x, safe_div, safe_sqrt
+from ._numerics import one_minus_exp_over_x, safe_div, safe_sqrt
 from ._sos_tables import MS_CONFIGS, SOSConfig, norm_legendre_jnp, sos_tables
+from ._sos_views import field_at_views
 from ._sos_vector import (polarized_kernels, polarized_level_sources, polarized_sun_source,
                           rayleigh_depolarization_ratio)
 
@@ -220,43 +222,6 @@ def _sos_ground(dtau, Y, slant, mu0, albedo, cfg: SOSConfig, pol=None):
     return jnp.sum(wt_t * top + wt_b * bot, axis=2)  # (B, M, O)
 
 
-def _horizon_factor(tau_total, mu):
-    """``1 - exp(-tau / mu)`` (B, len(mu)): the view-path shape of a thin layer's diffuse radiance (> 0 for tau > 0)."""
-    x = jnp.maximum(tau_total, 1e-12)[:, None] / jnp.maximum(mu, 1e-4)[None, :]
-    return -jnp.expm1(-x)
-
-
-def _to_directions(Im, mu_v, cos_raz, cfg: SOSConfig, tau_total):
-    """Interpolate (B, M, O) to views: linear in elevation, ``sum_m I^m cos(m phi)`` -> (P, B), clamped at 0.
-
-    What is interpolated is ``I^m / (1 - exp(-tau / mu))`` (``tau_total``: (B,) scaled column optical
-    depth), smooth down to the horizon, where ``I^m`` itself rises steeply over the last degrees for a
-    thin atmosphere (Coulson/Natraj tau 0.02, ground albedo 0.8, ``"sos"``, polarized: the views at
-    mu = 0.02 (1.1 deg) miss by 4.6 % RMS linear in ``I``, 0.6 % this way; all views 1.4 % -> 0.19 %).
-    The factor is ~1 for optically thick paths.
-    The clamp removes the negative ringing of the azimuth series truncated at ``n_modes``
-    (module docstring: where and how large); ``jnp.maximum`` has derivative 0 where it clamps.
-    """
-    t = sos_tables(cfg)
-    e = arcsin_unit(mu_v)  # the view's elevation (rad), as a polynomial (XLA's arcsin is ~20x slower)
-    s = e / t["d_elev"]
-    i0 = jnp.clip(jnp.floor(s), 0, cfg.n_out - 2).astype(jnp.int32)
-    fr = jnp.clip(s - i0, 0.0, 1.0)
-    f_out = _horizon_factor(tau_total, jnp.asarray(t["mu_out"], Im.dtype))[:, None, :]  # (B, 1, O)
-    Ir = Im / f_out
-    f_v = _horizon_factor(tau_total, jnp.clip(mu_v, 0.0, 1.0))  # (B, P)
-    lo, hi = Ir[:, :, i0], Ir[:, :, i0 + 1]  # (B, M, P)
-    cheb = [jnp.ones_like(cos_raz), cos_raz]
-    for _ in range(2, cfg.n_modes):
-        cheb.append(2.0 * cos_raz * cheb[-1] - cheb[-2])
-    # the azimuth series as elementwise (B, P) products, mode by mode, transposed behind a barrier (an einsum
-    # over the modes and a transpose fused into the loop ran about 1.3x slower: 512 x 512 RGB float32, paired runs)
-    acc = 0.0
-    for k in range(cfg.n_modes):
-        acc = acc + (lo[:, k] + (hi[:, k] - lo[:, k]) * fr) * cheb[k]
-    return jax.lax.optimization_barrier(jnp.maximum(acc * f_v, 0.0)).T
-
-
 def _layer_optics(tau_r, tau_a, ssa_a, chi_a, gamma, cfg: SOSConfig):
     """Delta-M scaled layer optics. tau_r, tau_a: (B, n) extinction; chi_a: (B, L+1) aerosol moments.
 
@@ -382,7 +347,7 @@ def diffuse_radiance_from_field(field: DiffuseField, mu_v: Float[ArrayLike, " P"
     azimuth): (P, B) in 1/sr per unit normal irradiance, 0 below the horizon, >= 0."""
     dtype = field.modes.dtype
     mu_v = jnp.asarray(mu_v, dtype)
-    out = _to_directions(field.modes, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config, field.tau_total)
+    out = field_at_views(field.modes, field.tau_total, mu_v, jnp.clip(jnp.asarray(cos_raz, dtype), -1.0, 1.0), config)
     return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
 
 
