@@ -42,13 +42,14 @@ __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model
 
 #: Measured frame times (ms) per geometry and view-node count: ``python -m benchmarks.calibrate_auto``
 #: (``benchmarks/results/auto_cost.md``: 512x512 RGB float32 ``render_directions``, sun zenith 60 deg, medians
-#: of round-robin rounds, two runs averaged, on the quiet 2-core VM, 2026-12-17). Plane-parallel is the
-#: cheaper geometry up to 12 nodes (0.43-0.74 of spherical) and the dearer one from 16 on (1.3x: its
-#: general kernel has no pixel tiles, the spherical kernel does); a spherical frame is about 5 ms per
-#: node plus 6 nodes' worth of per-pixel work.
+#: of round-robin rounds, two runs averaged, 2-core Xeon @ 2.60GHz VM, 2026-12-17 09:35 UTC, after the kernel's
+#: log/sun-path changes). Plane-parallel is the cheaper geometry up to 12 nodes (0.56-0.8 of spherical) and the
+#: dearer one from 16 on (1.05-1.17x: its general kernel has no pixel tiles, the spherical kernel does); a
+#: spherical frame is about 2.2 ms per node plus 4 nodes' worth of per-pixel work. Only the order matters
+#: (:func:`candidate_models`), not the CPU's speed.
 _FRAME_MS = {
-    "plane-parallel": {2: 14.8, 3: 20.6, 4: 24.0, 6: 44.3, 8: 48.0, 12: 70.9, 16: 141.8, 24: 213.4, 32: 227.1},
-    "spherical": {2: 34.1, 3: 37.2, 4: 46.0, 6: 63.2, 8: 70.3, 12: 97.3, 16: 107.7, 24: 157.8, 32: 172.8},
+    "plane-parallel": {2: 9.1, 3: 9.4, 4: 9.8, 6: 14.1, 8: 18.0, 12: 27.1, 16: 47.7, 24: 70.2, 32: 89.2},
+    "spherical": {2: 12.9, 3: 15.0, 4: 17.3, 6: 23.4, 8: 24.1, 12: 34.0, 16: 45.2, 24: 64.7, 32: 76.1},
 }
 #: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
