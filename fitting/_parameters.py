@@ -34,7 +34,7 @@ carries the logistic's Jacobian (:meth:`FreeParameters.log_prior`).
 Example:
     >>> fp = FreeParameters.from_names(["c", "v"])
     >>> theta = fp.theta_from_values({"c": 1.3e-16, "v": 4.0, "K": 0.6777})
-    >>> {k: round(float(x), 6) for k, x in fp.values(theta, {"K": 0.6777}).items()}
+    >>> {k: float(f"{float(x):.6g}") for k, x in fp.values(theta, {"K": 0.6777}).items()}
     {'c': 1.3e-16, 'v': 4.0}
 """
 
