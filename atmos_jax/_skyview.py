@@ -17,9 +17,12 @@ render would afford: each row at 3 Chebyshev points of ``cos(phi)``, its columns
 the quadratic through them); a lookup costs a few multiply-adds and two gathers
 of neighbouring entries per pixel.
 
-Limitations: single scattering (``multiple_scattering`` must be ``"none"``),
-phase functions evaluated with the table's parameters (rebuild the table when
-``params`` change; the table build is differentiable).
+With multiple scattering (``model.multiple_scattering``, the default for photos) the SOS field
+is solved once with the table (:func:`atmos_jax.solve_multiple_scattering`) and added at every
+looked-up direction (:func:`atmos_jax.multiple_scattering_at`: its own (elevation, azimuth) table,
+``atmos_jax._sos_views``), exactly as ``sky_radiance`` adds it; :func:`render_rows` does the same.
+Limitations: phase functions evaluated with the table's parameters (rebuild the table when
+``params`` change; the table build is differentiable); ``integration="quadrature"``.
 
 Example:
     >>> import jax.numpy as jnp
@@ -44,6 +47,7 @@ from ._constants import HORIZON_TOLERANCE
 from ._fusion import materialize
 from ._integrate import band_sums
 from ._numerics import float_array, safe_sqrt
+from ._sky import multiple_scattering_at, solve_multiple_scattering
 from ._view_nodes import path_lengths, view_nodes_node_major
 
 __all__ = ["SkyViewTable", "build_skyview", "skyview_radiance", "render_skyview", "render_rows", "ROW_POINTS"]
@@ -62,6 +66,8 @@ class SkyViewTable(eqx.Module):
         sun_dir: (3,) unit vector toward the sun.
         params: the ``Params`` used (the phase functions need ``p_n``, ``g``).
         model: the static ``Model`` (phase function choices, channels).
+        ms_field: the multiple-scattering field (``MultipleScatteringField``) added at every lookup, or
+            None when ``model.multiple_scattering`` is ``"none"``.
     """
 
     a_r: Float[Array, "nz na C"]
@@ -69,6 +75,7 @@ class SkyViewTable(eqx.Module):
     sun_dir: Float[Array, "3"]
     params: object
     model: object = eqx.field(static=True)
+    ms_field: object = None
 
 
 def _grid(n_zenith: int, n_azimuth: int, dtype):
@@ -152,8 +159,6 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int
         n_azimuth: grid points in ``cos(phi)`` over [-1, 1].
         n_points: Chebyshev points in ``cos(phi)`` per row (:data:`ROW_POINTS`).
     """
-    if model.multiple_scattering != "none":
-        raise NotImplementedError("the sky-view table holds single scattering only")
     if model.integration != "quadrature":
         raise NotImplementedError("the sky-view table needs integration='quadrature'")
     if table_nodes is not None:
@@ -161,13 +166,14 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int
     sun_dir = float_array(sun_dir)
     dtype = sun_dir.dtype
     params = params.astype(dtype)
+    ms_field = None if model.multiple_scattering == "none" else solve_multiple_scattering(sun_dir, params, model)
     u, c = _grid(n_zenith, n_azimuth, dtype)
     coef = _row_coefficients(u * u, sun_dir, params, model, n_points)  # (nz, k, 2C)
     acc = coef[:, n_points - 1][:, None, :]
     for k in range(n_points - 2, -1, -1):
         acc = acc * c[None, :, None] + coef[:, k][:, None, :]  # (nz, na, 2C)
     C = acc.shape[-1] // 2
-    return SkyViewTable(acc[..., :C], acc[..., C:], sun_dir, params, model)
+    return SkyViewTable(acc[..., :C], acc[..., C:], sun_dir, params, model, ms_field)
 
 
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
@@ -207,6 +213,8 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     tu, tc = tu[:, None], tc[:, None]
     a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
     out = pr[:, None] * a[:, :C] + pm[:, None] * a[:, C:]
+    if table.ms_field is not None:
+        out = out + multiple_scattering_at(v, table.sun_dir, table.ms_field, table.model)
     return out.reshape(batch + (C,))
 
 
@@ -240,8 +248,9 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     ``n_points`` Chebyshev points of ``q`` over the row's range (``row_nodes`` view nodes; ``None``:
     ``model.nodes``) and every pixel needs a polynomial in ``q`` and the two exact phase functions.
     ``view_dirs[i, j]`` are unit vectors (x east, y north, z up); row ``i``'s zenith is read from
-    ``view_dirs[i, 0, 2]`` (every pixel of a row must share it). Single scattering only (as the
-    sky-view table); units of :func:`sky_radiance`; below the horizon 0. Differentiable in ``params``.
+    ``view_dirs[i, 0, 2]`` (every pixel of a row must share it). With ``model.multiple_scattering``
+    the SOS field is solved once per call and added at every pixel (as the sky-view table); units of
+    :func:`sky_radiance`; below the horizon 0. Differentiable in ``params``.
 
     The quadratic in ``q`` adds almost nothing to the quadrature's own error: against the converged
     reference (512 x 512 RGB, turbidity 3, sun zenith 50 / 85 deg) the max error is 0.35 / 0.45 % at
@@ -253,8 +262,6 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
         >>> render_rows(direction_from_angles(z, a), sun_direction(50.0, 120.0), Params(), Model()).shape
         (4, 8, 3)
     """
-    if model.multiple_scattering != "none":
-        raise NotImplementedError("render_rows holds single scattering only (as the sky-view table)")
     if model.integration != "quadrature":
         raise NotImplementedError("render_rows needs integration='quadrature'")
     if row_nodes is not None:
@@ -263,6 +270,15 @@ def render_rows(view_dirs: Float[Array, "Z A 3"], sun_dir: Float[Array, "3"], pa
     dtype = view_dirs.dtype
     sun_dir = jnp.asarray(sun_dir, dtype)
     params = params.astype(dtype)
+    if model.multiple_scattering != "none":
+        field = solve_multiple_scattering(sun_dir, params, model)
+        ms = multiple_scattering_at(view_dirs.reshape(-1, 3), sun_dir, field, model).reshape(view_dirs.shape[:-1] + (-1,))
+        return _single_scattering_rows(view_dirs, sun_dir, params, model, n_points) + ms
+    return _single_scattering_rows(view_dirs, sun_dir, params, model, n_points)
+
+
+def _single_scattering_rows(view_dirs, sun_dir, params, model, n_points: int):
+    """:func:`render_rows`' single-scattered part (its arguments already cast and checked)."""
     mu_v = jnp.clip(view_dirs[:, 0, 2], -1.0, 1.0)  # (Z,)
     sin_v = safe_sqrt(1.0 - mu_v * mu_v)
     mu_s = jnp.clip(sun_dir[2], -1.0, 1.0)

@@ -16,7 +16,8 @@ Rows:
   nodes and multiple-scattering setting: the single-scattering ``render_directions`` plus ONE
   multiple-scattering field for the frame (``multiple_scattering_scans``; ``render_directions`` alone
   would solve the field once per chunk); (b) the fit's own model at its 4096 directions, float64
-  (``sky_radiance_scans``, what a fit's whole-model evaluation costs); (c) the field alone there.
+  (``sky_radiance_scans``, what a fit's whole-model evaluation costs); (c) the field alone there;
+  (d, e) ``render_skyview`` and ``render_rows`` of (a)'s model on (a)'s frame, their field solved in the call.
   Max relative error over the ``bench_forward`` direction set (sun zenith 50 and 85 deg) against the
   most complete reference of the repository: the single-scattering reference (spherical, nested
   sun-path quadrature, 256 x 128 nodes, float64) plus ``atmos_jax.MS_REFERENCE`` polarized
@@ -176,6 +177,7 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
     rows.append(row)
     print(f"  ms forward {row['label']}: {row['frame_ms']:.1f} ms (single scattering {row['single_scattering_ms']:.1f}"
           f" ms); max err {row['sz50_dome_max']:.2e} / {row['sz85_dome_max']:.2e}", flush=True)
+    rows += fast_path_rows(rgb, p, frame, n_grid, ref_nodes)
     with jax.enable_x64(True):
         dirs = jnp.asarray(fit_dirs)
         sun = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float64)
@@ -191,6 +193,46 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
                      field_compile_s=f2 - m2))
     print(f"  ms forward fit's model {dirs.shape[0]} dirs: {m1*1e3:.1f} ms (the field alone {m2*1e3:.1f} ms)", flush=True)
     return rows
+
+
+def fast_path_rows(rgb, p, frame, n_grid: int, ref_nodes) -> list[dict]:
+    """(d) ``render_skyview`` and (e) ``render_rows`` of the multiple-scattering RGB model on the 512 x 512 frame
+    (its SOS field solved in the call, as those functions do), with their errors against the same reference:
+    the sky-view table on the ``bench_forward`` direction set, ``render_rows`` on ``bench_floor.row_grid``."""
+    from .bench_floor import row_grid
+    from .bench_forward import error_directions, errors
+
+    v = jnp.asarray(frame, jnp.float32)
+    side = int(round(len(frame) ** 0.5))
+    s = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float32)
+    p32 = p.astype(jnp.float32)
+    ref_m = _ms_reference(rgb).replace(nodes=ref_nodes[0], sun_nodes=ref_nodes[1])
+    out = []
+    for label, run in (("sky-view table 256x64 + its field", lambda: aj.render_skyview(v, s, p32, rgb)),
+                       ("render_rows + its field", lambda: aj.render_rows(v.reshape(side, side, 3), s, p32, rgb))):
+        first, med, _ = timed(run, 9)
+        row = dict(label=f"{len(frame)} directions RGB float32: {label}", model=rgb.describe(), model_words=describe(rgb),
+                   pixels=len(frame), dtype="float32", frame_ms=med * 1e3, compile_s=first - med)
+        for sz in (50.0, 85.0):
+            sun = aj.sun_direction(sz, SUN_AZIMUTH)
+            if "rows" in label:
+                grid = row_grid(sz, n_grid)
+                d = grid.reshape(-1, 3)
+                val = np.asarray(aj.render_rows(jnp.asarray(grid, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb),
+                                 np.float64).reshape(-1, 3)
+                masks = {"dome": np.ones(len(d), bool)}
+            else:
+                d, sun, masks = error_directions(sz, n_grid)
+                val = np.asarray(aj.render_skyview(jnp.asarray(d, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb),
+                                 np.float64)
+            with jax.enable_x64(True):
+                ref = np.asarray(_split_jit(jnp.asarray(d), jnp.asarray(sun), p.astype(jnp.float64), ref_m, 64))
+            for k, e in errors(val, ref, masks).items():
+                row[f"sz{int(sz)}_{k}"] = e
+        out.append(row)
+        print(f"  ms forward {row['label']}: {row['frame_ms']:.1f} ms; max err {row['sz50_dome_max']:.2e} / "
+              f"{row['sz85_dome_max']:.2e}", flush=True)
+    return out
 
 
 # ---------------------------------------------------------------- Jacobian

@@ -154,6 +154,16 @@ def _ms_forward_targets(ms: dict, cmp: str) -> list:
         out.append(("multiple scattering: the fit's model at its pixel budget (reported)",
                     f"{fb['frame_ms']:.1f} ms ({fb['pixels']} directions, float64; the field alone "
                     f"{fb['field_ms']:.1f} ms)", "reported", fb["model_words"]))
+    fast = [r for r in ms["forward"][2:] if "sz85_dome_max" in r]
+    if fast:
+        tb = min(fast, key=lambda r: r["frame_ms"])
+        err = max(tb["sz50_dome_max"], tb["sz85_dome_max"])
+        out.append((f"multiple scattering: <= {TABLE_MAX_MS:g} ms with a sky-view table or per-row fit (build + lookup, "
+                    "error counted)" + cmp,
+                    f"{tb['frame_ms']:.1f} ms ({tb['label'].split(': ', 1)[-1]}); max err {tb['sz50_dome_max']:.2%} / "
+                    f"{tb['sz85_dome_max']:.2%}", _status(tb["frame_ms"] <= TABLE_MAX_MS and err <= 0.01),
+                    "; ".join(f"{r['label'].split(': ', 1)[-1]} {r['frame_ms']:.1f} ms" for r in fast)
+                    + "; the field solved every frame"))
     return out
 
 

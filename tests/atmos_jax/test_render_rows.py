@@ -29,10 +29,20 @@ def test_rows_match_the_direct_model_and_the_horizon_is_dark(model):
     assert rel.max() < 2e-5, rel.max()  # measured 1.0e-6 (float32), the quadratic in q adds nothing visible
 
 
-def test_gradient_is_finite_and_single_scattering_only():
+def test_gradient_is_finite():
     grid = GRID[:3, :4]
     g = jax.grad(lambda c: render_rows(grid, SUN, aj.Params(c=c).astype(jnp.float32), aj.Model(),
                                        row_nodes=4).sum())(jnp.float32(1.3e-16))
     assert np.isfinite(float(g)) and float(g) > 0
-    with pytest.raises(NotImplementedError):
-        render_rows(grid, SUN, aj.Params(), aj.Model(multiple_scattering="sos"))
+
+
+def test_multiple_scattering_is_added_as_the_direct_model_adds_it():
+    model = aj.Model(nodes=4, multiple_scattering="sos-fast")
+    p = aj.Params.from_turbidity(3.0).astype(jnp.float32)
+    rows = np.asarray(render_rows(GRID, SUN, p, model))
+    direct = np.asarray(aj.render_directions(GRID, SUN, p, model))
+    single = np.asarray(render_rows(GRID, SUN, p, model.replace(multiple_scattering="none")))
+    above = np.asarray(GRID[..., 2]) >= 0
+    np.testing.assert_array_equal(rows[~above], 0.0)
+    assert (rows[above] - single[above] > 0.05 * single[above]).any()  # the multiple-scattered part is there
+    assert np.abs(rows[above] / direct[above] - 1.0).max() < 2e-5

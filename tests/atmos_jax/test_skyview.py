@@ -47,6 +47,15 @@ def test_below_horizon_dark_and_gradient_finite():
     assert np.isfinite(float(g)) and float(g) > 0
 
 
-def test_multiple_scattering_is_refused():
-    with pytest.raises(NotImplementedError):
-        build_skyview(aj.sun_direction(30.0, 0.0), aj.Params(), aj.Model(multiple_scattering="sos"))
+def test_multiple_scattering_is_added_as_the_direct_model_adds_it():
+    """The table holds single scattering; the SOS field, solved with it, adds what sky_radiance adds."""
+    sun = jnp.asarray(aj.sun_direction(50.0, 200.0), jnp.float32)
+    p = aj.Params.from_turbidity(3.0)  # as test_table_matches_direct_model: its single-scattering program is reused
+    m = aj.Model(nodes=16, multiple_scattering="sos-fast")
+    assert jax.eval_shape(lambda: build_skyview(sun, p, m)).ms_field is not None  # traced only: cheap
+    assert jax.eval_shape(lambda: build_skyview(sun, p, aj.Model())).ms_field is None
+    got = np.asarray(render_skyview(VIEWS, sun, p, m))
+    direct = np.asarray(_direct(VIEWS, sun, p, m))
+    single = np.asarray(_direct(VIEWS, sun, p, m.replace(multiple_scattering="none")))
+    assert (got - single > 0.05 * single).any()  # the multiple-scattered part is there, and large
+    assert np.max(np.abs(got / direct - 1)) < 5e-3
