@@ -177,7 +177,6 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
     rows.append(row)
     print(f"  ms forward {row['label']}: {row['frame_ms']:.1f} ms (single scattering {row['single_scattering_ms']:.1f}"
           f" ms); max err {row['sz50_dome_max']:.2e} / {row['sz85_dome_max']:.2e}", flush=True)
-    rows += fast_path_rows(rgb, p, frame, n_grid, ref_nodes)
     with jax.enable_x64(True):
         dirs = jnp.asarray(fit_dirs)
         sun = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float64)
@@ -192,7 +191,7 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
                      dtype="float64", frame_ms=m1 * 1e3, compile_s=f1 - m1, field_ms=m2 * 1e3,
                      field_compile_s=f2 - m2))
     print(f"  ms forward fit's model {dirs.shape[0]} dirs: {m1*1e3:.1f} ms (the field alone {m2*1e3:.1f} ms)", flush=True)
-    return rows
+    return rows + fast_path_rows(rgb, p, frame, n_grid, ref_nodes)  # after (a) and (b): targets.py reads them there
 
 
 def fast_path_rows(rgb, p, frame, n_grid: int, ref_nodes) -> list[dict]:
