@@ -265,8 +265,8 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
     if sun_fit is None:
         sun_r, sun_m = sun_lengths_spherical(R + nodes.h, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
     else:  # the local sun cosines lie in the fit's range (local_sun_cosine_bounds); the clip guards rounding
-        inv_mu = 1.0 / jnp.maximum(nodes.mu_sun, sun_fit[4])
-        sun_r, sun_m = evaluate_sun_path_fit(sun_fit[:4], nodes.h, inv_mu, rho_r, rho_m, H_r, H_m)
+        inv_mu = 1.0 / jnp.maximum(nodes.mu_sun, sun_fit.mu_lo)
+        sun_r, sun_m = evaluate_sun_path_fit(sun_fit, nodes.h, inv_mu, rho_r, rho_m, H_r, H_m)
     # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; forcing
     # them into buffers with _fusion.materialize was slower in an ad-hoc A/B, so it stays a barrier)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
@@ -388,7 +388,7 @@ def inscattering_spherical(
 
     def fitted(operands):
         lo = jnp.maximum(mu_lo, FIT_MU_MIN)
-        return frame(sun_path_fit(height_r, height_m, lo, jnp.maximum(mu_hi, lo + 1e-3), dtype) + (lo,))
+        return frame(sun_path_fit(height_r, height_m, lo, jnp.maximum(mu_hi, lo + 1e-3), dtype))
 
     out = jax.lax.cond(mu_lo >= FIT_MU_MIN, fitted, lambda operands: frame(None), None)
     out = out.T.astype(dtype)

@@ -10,6 +10,8 @@ Chapman, nested quadrature, or exact plane-parallel). Lengths in m.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,7 +23,7 @@ from ._numerics import log_one_minus, safe_arccos, safe_sqrt
 from ._optical import chapman_from_p, chapman_function, gauss_legendre_unit, optical_length_to_top_quadrature
 
 __all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "path_lengths", "sun_lengths_spherical",
-           "top_lengths_up", "fitted_sun_lengths", "sun_path_fit", "evaluate_sun_path_fit",
+           "top_lengths_up", "fitted_sun_lengths", "SunPathFit", "sun_path_fit", "evaluate_sun_path_fit",
            "local_sun_cosine_bounds",
            "FIT_MU_MIN"]
 
@@ -273,13 +275,28 @@ def fitted_sun_lengths(h, inv_mu_sun_node, rho_r, rho_m, H_r, H_m, mu_lo, mu_hi,
     return evaluate_sun_path_fit(fit, h, inv_mu_sun_node, rho_r, rho_m, H_r, H_m)
 
 
-def sun_path_fit(H_r, H_m, mu_lo, mu_hi, dtype, n_mu: int = 3):
-    """The Chebyshev fit of :func:`fitted_sun_lengths` for both species: ``(coef_r, coef_m, mid_u, half_u)``.
+class SunPathFit(NamedTuple):
+    """:func:`sun_path_fit`'s result (a pytree): ``coef_i[k, l]`` multiplies ``yh^k ym^l`` (``yh``, ``ym`` the
+    altitude and ``1 / mu`` mapped to [-1, 1]); ``mid_u``, ``half_u`` the centre and half-width of
+    ``u = 1 / mu`` over the fitted range."""
 
-    ``coef_i[k, l]`` multiplies ``yh^k ym^l`` (``yh``, ``ym`` the altitude and ``1 / mu`` mapped to
-    [-1, 1]); ``mid_u``, ``half_u`` the centre and half-width of ``u = 1 / mu`` over
-    ``[1 / mu_hi, 1 / mu_lo]``. Scale heights ``H_i`` in m. Computed once per frame (4 ``n_mu``
-    Chapman evaluations), evaluated per node by :func:`evaluate_sun_path_fit`.
+    coef_r: Array
+    coef_m: Array
+    mid_u: Array
+    half_u: Array
+
+    @property
+    def mu_lo(self):
+        """The lowest local sun zenith cosine of the fitted range, ``1 / (mid_u + half_u)``."""
+        return 1.0 / (self.mid_u + self.half_u)
+
+
+def sun_path_fit(H_r, H_m, mu_lo, mu_hi, dtype, n_mu: int = 3) -> SunPathFit:
+    """The Chebyshev fit of :func:`fitted_sun_lengths` for both species over ``u = 1 / mu`` in
+    ``[1 / mu_hi, 1 / mu_lo]``.
+
+    Scale heights ``H_i`` in m. Computed once per frame (4 ``n_mu`` Chapman evaluations), evaluated
+    per node by :func:`evaluate_sun_path_fit`.
     """
     yh = np.cos(np.pi * (np.arange(2) + 0.5) / 2)  # Chebyshev points of [-1, 1]
     ym = np.cos(np.pi * (np.arange(n_mu) + 0.5) / n_mu)
@@ -291,10 +308,10 @@ def sun_path_fit(H_r, H_m, mu_lo, mu_hi, dtype, n_mu: int = 3):
     u_pts = (mid_u + half_u * jnp.asarray(ym, dtype))[None, :]
     coef = [inv_h @ (chapman_function((EARTH_RADIUS_M + h_pts) / H, 1.0 / u_pts) / u_pts) @ inv_m.T  # (2, n_mu)
             for H in (H_r, H_m)]
-    return coef[0], coef[1], mid_u, half_u
+    return SunPathFit(coef[0], coef[1], mid_u, half_u)
 
 
-def evaluate_sun_path_fit(fit, h, inv_mu_sun_node, rho_r, rho_m, H_r, H_m):
+def evaluate_sun_path_fit(fit: SunPathFit, h, inv_mu_sun_node, rho_r, rho_m, H_r, H_m):
     """The sun-path optical lengths (m) of both species at the nodes from :func:`sun_path_fit`'s ``fit``.
 
     ``h`` altitudes (m), ``inv_mu_sun_node`` 1 / local sun zenith cosine (inside the fit's range),

@@ -206,27 +206,29 @@ def fast_path_rows(rgb, p, frame, n_grid: int, ref_nodes) -> list[dict]:
     s = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float32)
     p32 = p.astype(jnp.float32)
     ref_m = _ms_reference(rgb).replace(nodes=ref_nodes[0], sun_nodes=ref_nodes[1])
+    def table_at(sz):  # the sky-view table on the bench_forward direction set
+        d, sun, masks = error_directions(sz, n_grid)
+        val = aj.render_skyview(jnp.asarray(d, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb)
+        return d, sun, masks, val
+
+    def rows_at(sz):  # render_rows on a grid whose rows share a zenith
+        grid = row_grid(sz, n_grid)
+        sun = aj.sun_direction(sz, SUN_AZIMUTH)
+        val = aj.render_rows(jnp.asarray(grid, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb).reshape(-1, 3)
+        return grid.reshape(-1, 3), sun, {"dome": np.ones(grid.shape[0] * grid.shape[1], bool)}, val
+
     out = []
-    for label, run in (("sky-view table 256x64 + its field", lambda: aj.render_skyview(v, s, p32, rgb)),
-                       ("render_rows + its field", lambda: aj.render_rows(v.reshape(side, side, 3), s, p32, rgb))):
+    for label, run, at in (("sky-view table 256x64 + its field", lambda: aj.render_skyview(v, s, p32, rgb), table_at),
+                           ("render_rows + its field", lambda: aj.render_rows(v.reshape(side, side, 3), s, p32, rgb),
+                            rows_at)):
         first, med, _ = timed(run, 9)
         row = dict(label=f"{len(frame)} directions RGB float32: {label}", model=rgb.describe(), model_words=describe(rgb),
                    pixels=len(frame), dtype="float32", frame_ms=med * 1e3, compile_s=first - med)
         for sz in (50.0, 85.0):
-            sun = aj.sun_direction(sz, SUN_AZIMUTH)
-            if "rows" in label:
-                grid = row_grid(sz, n_grid)
-                d = grid.reshape(-1, 3)
-                val = np.asarray(aj.render_rows(jnp.asarray(grid, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb),
-                                 np.float64).reshape(-1, 3)
-                masks = {"dome": np.ones(len(d), bool)}
-            else:
-                d, sun, masks = error_directions(sz, n_grid)
-                val = np.asarray(aj.render_skyview(jnp.asarray(d, jnp.float32), jnp.asarray(sun, jnp.float32), p32, rgb),
-                                 np.float64)
+            d, sun, masks, val = at(sz)
             with jax.enable_x64(True):
                 ref = np.asarray(_split_jit(jnp.asarray(d), jnp.asarray(sun), p.astype(jnp.float64), ref_m, 64))
-            for k, e in errors(val, ref, masks).items():
+            for k, e in errors(np.asarray(val, np.float64), ref, masks).items():
                 row[f"sz{int(sz)}_{k}"] = e
         out.append(row)
         print(f"  ms forward {row['label']}: {row['frame_ms']:.1f} ms; max err {row['sz50_dome_max']:.2e} / "
