@@ -12,6 +12,8 @@ on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with th
   row, phase functions exact per pixel; everything counted, every frame);
 * the general ``inscattering_quadrature`` path (reached with one sun per direction), which the
   default used before the spherical kernel ``inscattering_spherical``;
+* issue 13's reference design (``benchmarks.issue_reference``: the per-pixel kernel the issue
+  describes, rebuilt from that description with public functions) at 8, 10 and 12 view nodes;
 * the exp floor: one jitted pass of ``exp`` over an (8, 3, P) array and its node sum, the least any
   8-node kernel must do; frame times are also given as multiples of it (a ratio measured in the
   same process, so less sensitive to the load of this shared machine than the milliseconds).
@@ -19,7 +21,7 @@ on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with th
 Each variant's maximum relative error over the dome (the ``bench_forward`` direction set: an
 equal-angle grid plus rings near the horizon and the sun) against the converged reference
 (spherical, nested sun-path quadrature, 256 x 128 nodes, float64; ``--quick``: 128 x 64) for
-turbidity 3 and the sun at zenith 60 deg and 85 deg. Writes ``benchmarks/results/floor.md``.
+turbidity 3 and 6 and the sun at zenith 60 deg and 85 deg. Writes ``benchmarks/results/floor.md``.
 """
 
 from __future__ import annotations
@@ -32,25 +34,28 @@ import time
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
 
 SUN_ZENITH = 60.0
-ERROR_SUN_ZENITHS = (60.0, 85.0)
+ERROR_CASES = ((3.0, 60.0), (3.0, 85.0), (6.0, 60.0), (6.0, 85.0))  # (turbidity, sun zenith deg)
+REFERENCE_NODES = (8, 10, 12)
 SUN_AZIMUTH = 135.0
 N_FRAME = 512
 
 
 def variants(frame, sun, params):
-    """name -> (zero-argument callable rendering the frame, callable(dirs, sun) for the error)."""
+    """name -> (zero-argument callable rendering the frame, callable(dirs, sun, params) for the error)."""
     import jax
     import jax.numpy as jnp
 
     import atmos_jax as aj
 
-    def direct(model):
-        return (lambda: aj.render_directions(frame, sun, params, model),
-                lambda d, s: aj.render_directions(d, s, params, model, chunk_pixels=4096))
+    from .issue_reference import reference_radiance_fn
+
+    def direct(model, radiance_fn=None):
+        return (lambda: aj.render_directions(frame, sun, params, model, radiance_fn=radiance_fn),
+                lambda d, s, p: aj.render_directions(d, s, p, model, chunk_pixels=4096, radiance_fn=radiance_fn))
 
     def table(**kw):
         return (lambda: aj.render_skyview(frame, sun, params, aj.Model(), **kw),
-                lambda d, s: aj.render_skyview(d, s, params, aj.Model(), **kw))
+                lambda d, s, p: aj.render_skyview(d, s, p, aj.Model(), **kw))
 
     def per_direction_sun(v, s, p, m):  # one sun per direction: the general inscattering_quadrature path
         return aj.sky_radiance(v, jnp.broadcast_to(s, v.shape), p, m)
@@ -60,16 +65,17 @@ def variants(frame, sun, params):
     out = {
         "default Model() (8 nodes)": direct(aj.Model()),
         "Model(nodes=6)": direct(aj.Model(nodes=6)),
-        "general path, 8 nodes (the kernel the default used before)": (
-            lambda: aj.render_directions(frame, sun, params, aj.Model(), radiance_fn=per_direction_sun),
-            lambda d, s: aj.render_directions(d, s, params, aj.Model(), chunk_pixels=4096,
-                                              radiance_fn=per_direction_sun)),
+        "general path, 8 nodes (the kernel the default used before)": direct(aj.Model(), per_direction_sun),
+    }
+    for n in REFERENCE_NODES:
+        out[f"issue 13's reference design, {n} nodes"] = direct(aj.Model(), reference_radiance_fn(n))
+    out.update({
         "sky-view table (default)": table(),
         f"render_rows (3 points in q per row, {aj.Model().nodes} nodes)": (
             lambda: aj.render_rows(frame.reshape(N_FRAME, N_FRAME, 3), sun, params, aj.Model()),
-            lambda d, s: aj.render_rows(d, s, params, aj.Model())),
+            lambda d, s, p: aj.render_rows(d, s, p, aj.Model())),
         "exp floor (8 x 3 x P exp + node sum)": (lambda: exp_floor(nodes), None),
-    }
+    })
     return out
 
 
@@ -132,26 +138,27 @@ def main(argv=None) -> int:
     med = {name: float(np.median(t)) * 1e3 for name, t in times.items()}
 
     errs = {}
-    for sz in ERROR_SUN_ZENITHS:
-        d, s, masks, ref = reference(sz, "rgb", 16, grid, *ref_nodes)
+    for turb, sz in ERROR_CASES:
+        d, s, masks, ref = reference(sz, "rgb", 16, grid, *ref_nodes, turbidity=turb)
         d32, s32 = jnp.asarray(d, jnp.float32), jnp.asarray(s, jnp.float32)
+        p32 = aj.Params.from_turbidity(turb).astype(jnp.float32)
         rows = row_grid(sz, grid)
         with jax.enable_x64(True):
             rows_ref = np.asarray(aj.render_directions(jnp.asarray(rows.reshape(-1, 3)), jnp.asarray(s),
-                                                       aj.Params.from_turbidity(3.0).astype(jnp.float64),
+                                                       aj.Params.from_turbidity(turb).astype(jnp.float64),
                                                        aj.reference_model(aj.Model(), *ref_nodes), chunk_pixels=64))
         for name, (_, err_fn) in cases.items():
             if err_fn is None:
                 continue
             if name.startswith("render_rows"):
-                val = np.asarray(err_fn(jnp.asarray(rows, jnp.float32), s32), np.float64).reshape(-1, 3)
+                val = np.asarray(err_fn(jnp.asarray(rows, jnp.float32), s32, p32), np.float64).reshape(-1, 3)
                 ref_used = rows_ref
             else:
-                val = np.asarray(err_fn(d32, s32), np.float64)
+                val = np.asarray(err_fn(d32, s32, p32), np.float64)
                 ref_used = ref
             ok = ref_used > 0
             rel = np.where(ok, np.abs(val - ref_used) / np.where(ok, ref_used, 1.0), 0.0)
-            errs[(name, sz)] = float(rel.max())
+            errs[(name, turb, sz)] = float(rel.max())
 
     floor = med["exp floor (8 x 3 x P exp + node sum)"]
     base = med["default Model() (8 nodes)"]
@@ -163,20 +170,22 @@ def main(argv=None) -> int:
         f"rounds {tuple(round(x, 2) for x in load_before)}, after {tuple(round(x, 2) for x in load_after)} "
         "(the machine is shared: compare the ratios, measured in the same process).", "",
         f"Frame: {N_FRAME} x {N_FRAME} zenith x azimuth grid over the dome, sun zenith {SUN_ZENITH:g} deg, "
-        f"turbidity 3. Times: medians of {a.repeats} round-robin rounds after compile. Errors: max relative error "
+        f"turbidity 3. Times: medians of {a.repeats} round-robin rounds after compile. Errors (turbidity T, sun "
+        "zenith): max relative error "
         f"over the dome ({grid}x{grid} grid + horizon band + sun rings) against spherical nested quadrature "
         f"{ref_nodes[0]} x {ref_nodes[1]} nodes in float64 (`render_rows`: on a grid of rows, "
         f"`bench_floor.row_grid`, {grid} equal-angle rows + the 85-90 deg band + rows and columns through the "
-        "sun's aureole, against the same reference).", "",
-        "| variant | ms per frame | x exp floor | x default | first call s | max error, sun 60 | max error, sun 85 |",
-        "|---|---|---|---|---|---|---|",
+        "sun's aureole, against the same reference). Issue 13's reference design: "
+        "`benchmarks/issue_reference.py`, rebuilt from the issue's description (fixed node map, a = 4, "
+        "Gauss-Legendre integration matrix for the view columns).", "",
+        "| variant | ms per frame | x exp floor | x default | first call s | "
+        + " | ".join(f"max error, T{t:g} sun {z:g}" for t, z in ERROR_CASES) + " |",
+        "|---|---|---|---|---|" + "---|" * len(ERROR_CASES),
     ]
     for name in cases:
-        e60 = errs.get((name, 60.0))
-        e85 = errs.get((name, 85.0))
+        cells = [errs.get((name, t, z)) for t, z in ERROR_CASES]
         lines.append(f"| {name} | {med[name]:.2f} | {med[name] / floor:.1f} | {med[name] / base:.2f} | "
-                     f"{compile_s[name]:.2f} | {'' if e60 is None else f'{e60:.3%}'} | "
-                     f"{'' if e85 is None else f'{e85:.3%}'} |")
+                     f"{compile_s[name]:.2f} | " + " | ".join('' if e is None else f'{e:.3%}' for e in cells) + " |")
         print(lines[-1], flush=True)
     out = pathlib.Path(a.out)
     out.write_text("\n".join(lines) + "\n")

@@ -51,11 +51,12 @@ def error_directions(sun_zenith: float, n_grid: int):
 
 
 @functools.lru_cache(maxsize=None)
-def reference(sun_zenith: float, spectral: str, n_bands: int, n_grid: int, nodes: int, sun_nodes: int):
+def reference(sun_zenith: float, spectral: str, n_bands: int, n_grid: int, nodes: int, sun_nodes: int,
+              turbidity: float = 3.0):
     d, sun, masks = error_directions(sun_zenith, n_grid)
     m = reference_model(aj.Model(spectral=spectral, n_bands=n_bands), nodes, sun_nodes)
     with jax.enable_x64(True):
-        ref = np.asarray(render_directions(jnp.asarray(d), jnp.asarray(sun), aj.Params.from_turbidity(3.0).astype(
+        ref = np.asarray(render_directions(jnp.asarray(d), jnp.asarray(sun), aj.Params.from_turbidity(turbidity).astype(
             jnp.float64), m, chunk_pixels=64))
     return d, sun, masks, ref
 
