@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["materialize"]
+__all__ = ["materialize", "computed_once"]
 
 
 def materialize(tree, key):
@@ -37,3 +37,24 @@ def materialize(tree, key):
     key = jnp.asarray(key)
     pred = (key == key) | (key != key)
     return jax.lax.cond(pred, lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
+
+
+def computed_once(fn, operands, key):
+    """``fn(*operands)``, computed inside a conditional so that its result is a buffer of its own.
+
+    Unlike :func:`materialize` (which copies an already computed value), ``fn``'s own loops write the
+    conditional's result, so nothing is copied; and XLA cannot fuse ``fn``'s work into the consumers
+    (it would otherwise, for example, put an ``exp`` inside a reduction loop that does not vectorise).
+    ``key``: a traced scalar as for :func:`materialize` (under ``vmap`` with a batched ``key`` the
+    conditional becomes a select of both branches: the value is still right).
+
+    Example:
+        >>> x = jnp.arange(3.0)
+        >>> computed_once(lambda a: jnp.exp(-a), (x,), x[0]).round(3).tolist()
+        [1.0, 0.368, 0.135]
+    """
+    key = jnp.asarray(key)
+    pred = (key == key) | (key != key)
+    out = jax.eval_shape(fn, *operands)
+    return jax.lax.cond(pred, lambda ops: fn(*ops),
+                        lambda ops: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), out), tuple(operands))

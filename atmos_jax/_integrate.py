@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._constants import EARTH_RADIUS_M, HORIZON_TOLERANCE, PLANE_PARALLEL_MU_MIN
+from ._fusion import computed_once
 from ._numerics import one_minus_exp_over_x, sum_leading
 from ._view_nodes import (
     FIT_MU_MIN,
@@ -26,7 +27,9 @@ from ._view_nodes import (
     sun_lengths_spherical,
     top_lengths_up,
     view_nodes,
+    view_nodes_from_ray_terms,
     view_nodes_node_major,
+    view_ray_terms,
 )
 
 __all__ = [
@@ -37,6 +40,7 @@ __all__ = [
     "inscattering_quadrature",
     "inscattering_spherical",
     "band_sums",
+    "band_sums_buffered",
     "TILE_PIXELS",
     "HORIZON_TOLERANCE",
 ]
@@ -219,46 +223,42 @@ NESTED_TILE_PIXELS = 8
 
 def _map_pixel_tiles(fn, per_pixel, tile_pixels: int, axis: int = 0):
     """``fn`` (``lax.map``) over tiles of ``tile_pixels`` pixels; the pixel axis is ``axis`` (0 or -1) of every
-    array in ``per_pixel`` (None entries stay None) and of ``fn``'s result.
+    array in the pytree ``per_pixel`` (None entries stay None) and of ``fn``'s result.
 
     Pads with the last pixel and drops the padding from the result.
     """
-    n = next(x for x in per_pixel if x is not None).shape[axis]
+    n = jax.tree.leaves(per_pixel)[0].shape[axis]
     n_tiles = -(-n // tile_pixels)
     pad = n_tiles * tile_pixels - n
     tile_axis = axis if axis < 0 else axis + 1  # the pixel axis of a stacked (n_tiles, ...) array
 
     def tiles(x):  # pixels last, padded, split into (n_tiles, ..., tile), the pixel axis put back at ``axis``
-        if x is None:
-            return None
         x = jnp.moveaxis(x, axis, -1)
         x = jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1) if pad else x
         x = jnp.moveaxis(x.reshape(x.shape[:-1] + (n_tiles, tile_pixels)), -2, 0)
         return jnp.moveaxis(x, -1, tile_axis)
 
-    out = jnp.moveaxis(jax.lax.map(fn, tuple(tiles(x) for x in per_pixel)), tile_axis, -1)  # (n_tiles, ..., tile)
+    out = jnp.moveaxis(jax.lax.map(fn, jax.tree.map(tiles, tuple(per_pixel))), tile_axis, -1)  # (n_tiles, ..., tile)
     out = jnp.moveaxis(out, 0, -2)
     out = out.reshape(out.shape[:-2] + (n_tiles * tile_pixels,))[..., :n]
     return jnp.moveaxis(out, -1, axis)
 
 
-def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m, placement,
+def _spherical_tile(cos_theta, phase_r, phase_m, ray, top0_r, top0_m, mu_sun, sca_r, sca_m, ext_r, ext_m, H_r, H_m,
                     sun_fit, n_nodes):
     """:func:`inscattering_spherical` on one tile: (B, P) radiance, channel-major.
 
-    ``sun_fit``: the frame's sun-path fit (:func:`sun_path_fit`), or None for the exact Chapman sun path.
+    ``ray``: the tile's :class:`ViewRayTerms`; ``top0_*`` (1, P): the Chapman columns from the observer
+    to space along the view; ``sun_fit``: the frame's sun-path fit (:func:`sun_path_fit`), or None for
+    the exact Chapman sun path.
     """
     R = EARTH_RADIUS_M
-    h_c, k_r, k_m, h_m = placement
-    nodes = view_nodes_node_major(mu_view, cos_theta, mu_sun, h_c, n_nodes, True, k_r, k_m, h_m)
+    nodes = view_nodes_from_ray_terms(ray, cos_theta, mu_sun, n_nodes, True)
     rho_r = jnp.exp(nodes.h * (-1.0 / H_r))
     rho_m = jnp.exp(nodes.h * (-1.0 / H_m))
     # view columns from the observer to each node: Chapman to the top from both ends (as inscattering_quadrature;
     # the Gauss-Legendre integration matrix of the nodes' own densities is cheaper but, measured against the
     # converged reference, less accurate for the steep aerosol profile: 6 nodes 0.58 -> 3.1 %, turbidity 6)
-    mu_up = jnp.maximum(mu_view, 0.0)[None, :]
-    one = jnp.ones_like(mu_up)
-    top0_r, top0_m = top_lengths_up(jnp.full_like(mu_up, R), mu_up, one, one, H_r, H_m)
     tops_r, tops_m = top_lengths_up(R + nodes.h, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
     view_r = jnp.maximum(top0_r - tops_r, 0.0)
     view_m = jnp.maximum(top0_m - tops_m, 0.0)
@@ -271,7 +271,7 @@ def _spherical_tile(mu_view, cos_theta, phase_r, phase_m, mu_sun, sca_r, sca_m, 
     # them into buffers with _fusion.materialize was slower in an ad-hoc A/B, so it stays a barrier)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
                                                          view_m + sun_m))
-    sum_r, sum_m = band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m)  # (B, P)
+    sum_r, sum_m = band_sums_buffered(ext_r, ext_m, wr, wm, tau_r, tau_m, mu_sun)  # (B, P)
     return sum_r * sca_r[:, None] * phase_r + sum_m * sca_m[:, None] * phase_m
 
 
@@ -333,6 +333,21 @@ def _node_sums_jvp(primals, tangents):
 band_sums.defjvp(_node_sums_jvp, symbolic_zeros=True)
 
 
+@jax.custom_jvp
+def band_sums_buffered(ext_r, ext_m, wr, wm, tau_r, tau_m, key):
+    """:func:`band_sums` with the transmittance computed into a buffer of its own (``_fusion.computed_once``;
+    ``key``: a traced scalar that stays unbatched under ``vmap`` over parameters, e.g. the sun's cosine).
+
+    XLA on CPU sometimes fused the ``exp`` into the node sums (in the spherical kernel at 2-6 nodes, and
+    with 16 bands), and that loop ran unvectorised, 3-5x slower. Same values and JVP as ``band_sums``.
+    """
+    trans = computed_once(lambda *a: _transmittance(*a)[1], (ext_r, ext_m, tau_r, tau_m), key)
+    return sum_leading(wr[:, None, :] * trans), sum_leading(wm[:, None, :] * trans)
+
+
+band_sums_buffered.defjvp(lambda primals, tangents: _node_sums_jvp(primals[:6], tangents[:6]), symbolic_zeros=True)
+
+
 def inscattering_spherical(
     mu_view: Float[Array, " P"],
     cos_theta: Float[Array, " P"],
@@ -360,8 +375,10 @@ def inscattering_spherical(
       once per call over every local sun zenith cosine a ray from the ground can meet below the top of
       the atmosphere (``local_sun_cosine_bounds``: the sun's zenith angle +- 10.1 deg); the exact
       Chapman form when that range reaches below ``FIT_MU_MIN`` (a sun lower than 68.4 deg);
+    * the per-ray terms of the node map (``view_ray_terms``) and the columns from the observer to space
+      computed over the whole frame before tiling;
     * the channel-independent node quantities computed once per node, then every band in one pass of
-      ``exp`` over (nodes, bands, pixels);
+      ``exp`` over (nodes, bands, pixels), into a buffer of its own (``band_sums_buffered``);
     * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
 
     Directions below the horizon (``mu_view < 0``) return 0.
@@ -372,9 +389,14 @@ def inscattering_spherical(
     placement = (height_r, jnp.min(ext_r), jnp.min(ext_m), height_m)
     if not differentiate_nodes:
         placement = jax.lax.stop_gradient(placement)
+    h_c, k_r, k_m, h_m = placement
     mu_sun = jnp.asarray(mu_sun, dtype)
-    consts = (mu_sun, sca_r, sca_m, ext_r, ext_m, height_r, height_m, placement)
-    per_pixel = (mu_view, cos_theta, phase_r, phase_m)
+    # the per-ray terms over the whole frame, once (in the tiles they were a dozen small programs per tile)
+    ray = view_ray_terms(mu_view, mu_sun, h_c, True, k_r, k_m, h_m)
+    one = jnp.ones_like(ray.mu)
+    top0_r, top0_m = top_lengths_up(jnp.full_like(ray.mu, EARTH_RADIUS_M), ray.mu, one, one, height_r, height_m)
+    consts = (mu_sun, sca_r, sca_m, ext_r, ext_m, height_r, height_m)
+    per_pixel = (cos_theta, phase_r, phase_m, ray, top0_r, top0_m)
     # the sun-path fit, once per frame, over every local sun cosine the frame's rays can reach (geometry only: under
     # vmap over parameters the choice stays a real branch)
     mu_lo, mu_hi = local_sun_cosine_bounds(jax.lax.stop_gradient(mu_sun))

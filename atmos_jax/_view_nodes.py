@@ -22,7 +22,8 @@ from ._geometry import altitude_from_radius, ray_length_to_top
 from ._numerics import log_one_minus, safe_arccos, safe_sqrt
 from ._optical import chapman_from_p, chapman_function, gauss_legendre_unit, optical_length_to_top_quadrature
 
-__all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "path_lengths", "sun_lengths_spherical",
+__all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "ViewRayTerms", "view_ray_terms",
+           "view_nodes_from_ray_terms", "path_lengths", "sun_lengths_spherical",
            "top_lengths_up", "fitted_sun_lengths", "SunPathFit", "sun_path_fit", "evaluate_sun_path_fit",
            "local_sun_cosine_bounds",
            "FIT_MU_MIN"]
@@ -90,14 +91,44 @@ def view_nodes_node_major(
     aerosol_height: Float[ArrayLike, ""] = 1200.0,
 ) -> ViewNodes:
     """:func:`view_nodes` with arrays of shape ``(n, P)`` (node axis first, pixels contiguous)."""
-    x, w = gauss_legendre_unit(n_nodes)
+    terms = view_ray_terms(mu_view, mu_sun, cluster_height, spherical, cluster_extinction, aerosol_extinction,
+                           aerosol_height)
+    return view_nodes_from_ray_terms(terms, cos_theta, mu_sun, n_nodes, spherical)
+
+
+class ViewRayTerms(NamedTuple):
+    """The per-ray part of the view-node map (:func:`view_ray_terms`), each ``(1, P)``.
+
+    ``mu`` the view zenith cosine as the map uses it (clipped at 0; plane-parallel at
+    ``PLANE_PARALLEL_MU_MIN``), ``length`` the density length ``L`` (m), ``reach`` the ray's length
+    to the top of the atmosphere (m), ``b = 1 - exp(-k)``, ``q_scale = a / k`` and
+    ``w_scale = a b L / k`` (m), with ``a`` the density mass fraction below the top and ``k`` the
+    transmittance exponent of the second map.
+    """
+
+    mu: Array
+    length: Array
+    reach: Array
+    b: Array
+    q_scale: Array
+    w_scale: Array
+
+
+def view_ray_terms(
+    mu_view: Float[Array, " P"],
+    mu_sun: Float[ArrayLike, ""],
+    cluster_height: Float[ArrayLike, ""],
+    spherical: bool,
+    cluster_extinction: Float[ArrayLike, ""] = 0.0,
+    aerosol_extinction: Float[ArrayLike, ""] = 0.0,
+    aerosol_height: Float[ArrayLike, ""] = 1200.0,
+) -> ViewRayTerms:
+    """The per-ray quantities of :func:`view_nodes`' two maps (arguments as there): computed once per ray,
+    so a tiled kernel can compute them over the whole frame and pass them to its tiles."""
     dtype = mu_view.dtype
-    x = jnp.asarray(x, dtype)[:, None]
-    w = jnp.asarray(w, dtype)[:, None]
     H = cluster_height
     R = EARTH_RADIUS_M
     mu = jnp.maximum(mu_view, 0.0)[None, :]
-    ct = cos_theta[None, :]
     if spherical:
         S = ray_length_to_top(R, mu, R + ATMOSPHERE_HEIGHT_M)
         L = H * chapman_function(R / H, mu)
@@ -131,13 +162,26 @@ def view_nodes_node_major(
     # negative k helps only marginally and costs the aerosol layer at 4-6 nodes.
     k = jnp.maximum(k_view - k_sun, 1e-6)
     b = -jnp.expm1(-k)
-    inv_k = 1.0 / k  # per pixel; the per-node divisions below are merged (divisions dominate the CPU cost)
-    xb = x * b
+    q_scale = a / k  # per ray; the per-node divisions of the maps are merged (divisions dominate the CPU cost)
+    return ViewRayTerms(mu, L, S, b, q_scale, q_scale * b * L)
+
+
+def view_nodes_from_ray_terms(terms: ViewRayTerms, cos_theta: Float[Array, " P"], mu_sun: Float[ArrayLike, ""],
+                              n_nodes: int, spherical: bool) -> ViewNodes:
+    """:func:`view_nodes_node_major` from its per-ray terms (:func:`view_ray_terms`): ``(n, P)`` arrays."""
+    x, w = gauss_legendre_unit(n_nodes)
+    dtype = terms.mu.dtype
+    x = jnp.asarray(x, dtype)[:, None]
+    w = jnp.asarray(w, dtype)[:, None]
+    R = EARTH_RADIUS_M
+    mu, L = terms.mu, terms.length
+    ct = cos_theta[None, :]
+    xb = x * terms.b
     # log(1 - y) as log_one_minus: the accuracy of log1p(-y) at the cost of a log (XLA's CPU log1p is
     # about twice that)
-    q = a * (-log_one_minus(xb) * inv_k)
+    q = -log_one_minus(xb) * terms.q_scale
     s = -L * log_one_minus(q)
-    ws = w * (b * inv_k) * a * L / ((1.0 - xb) * (1.0 - q))
+    ws = w * terms.w_scale / ((1.0 - xb) * (1.0 - q))
     sun_up = None
     if spherical:
         h = altitude_from_radius(R, mu, s, R)
@@ -147,7 +191,7 @@ def view_nodes_node_major(
         # R mu_sun + s ct is linear in s: >= 0 at both ends of every ray means the sun is above the
         # local horizon at every node. Geometry only (no parameters), so under vmap over parameters
         # (MCMC walkers) the predicate stays unbatched and lax.cond really skips the other branch.
-        sun_up = jnp.all(R * mu_sun + S * jnp.minimum(ct, 0.0) >= 0.0) & jnp.all(jnp.asarray(mu_sun) >= 0.0)
+        sun_up = jnp.all(R * mu_sun + terms.reach * jnp.minimum(ct, 0.0) >= 0.0) & jnp.all(jnp.asarray(mu_sun) >= 0.0)
     else:
         h = s * mu
         mu_sun_node = jnp.broadcast_to(jnp.asarray(mu_sun, dtype), s.shape)

@@ -1,11 +1,12 @@
-"""atmos_jax._fusion.materialize: the identity in value and derivatives, for every key, under jit and vmap."""
+"""atmos_jax._fusion: ``materialize`` is the identity and ``computed_once(fn, ...)`` is ``fn``, in value and
+derivatives, for every key, under jit and vmap."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from atmos_jax._fusion import materialize
+from atmos_jax._fusion import computed_once, materialize
 
 
 def f(x, key):
@@ -32,3 +33,28 @@ def test_forward_mode_and_vmap():
     keys = jnp.array([0.0, jnp.nan, 2.0])
     out = jax.vmap(f, in_axes=(None, 0))(x, keys)
     np.testing.assert_allclose(out, jnp.broadcast_to(g(x), (3, 5)), rtol=1e-12)
+
+
+def h(x, key):
+    a, b = computed_once(lambda u, v: (jnp.exp(-u) * v, jnp.sqrt(u)), (x, 2.0 * x), key)
+    return a + b
+
+
+def h_ref(x):
+    return jnp.exp(-x) * 2.0 * x + jnp.sqrt(x)
+
+
+@pytest.mark.parametrize("key", [0.3, np.nan, -np.inf])
+def test_computed_once_is_fn_for_every_key(key):
+    x = jnp.linspace(0.5, 2.0, 7)
+    np.testing.assert_allclose(jax.jit(h)(x, key), h_ref(x), rtol=1e-12)
+    np.testing.assert_allclose(jax.grad(lambda x: jnp.sum(h(x, key)))(x), jax.grad(lambda x: jnp.sum(h_ref(x)))(x),
+                               rtol=1e-12)
+    _, tangent = jax.jvp(lambda x: h(x, key), (x,), (jnp.ones_like(x),))
+    np.testing.assert_allclose(tangent, jax.jvp(h_ref, (x,), (jnp.ones_like(x),))[1], rtol=1e-12)
+
+
+def test_computed_once_under_vmap_with_batched_keys():
+    x = jnp.linspace(0.5, 2.0, 5)
+    out = jax.vmap(h, in_axes=(0, 0))(jnp.stack([x, x + 1.0]), jnp.array([jnp.nan, 1.0]))
+    np.testing.assert_allclose(out, jnp.stack([h_ref(x), h_ref(x + 1.0)]), rtol=1e-12)
