@@ -42,14 +42,15 @@ __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model
 
 #: Measured frame times (ms) per geometry and view-node count: ``python -m benchmarks.calibrate_auto``
 #: (``benchmarks/results/auto_cost.md``: 512x512 RGB float32 ``render_directions``, sun zenith 60 deg, medians
-#: of round-robin rounds, two runs averaged, 2-core Xeon @ 2.60GHz VM, 2026-12-17 09:35 UTC, after the kernel's
-#: log/sun-path changes). Plane-parallel is the cheaper geometry up to 12 nodes (0.56-0.8 of spherical) and the
-#: dearer one from 16 on (1.05-1.17x: its general kernel has no pixel tiles, the spherical kernel does); a
-#: spherical frame is about 2.2 ms per node plus 4 nodes' worth of per-pixel work. Only the order matters
-#: (:func:`candidate_models`), not the CPU's speed.
+#: of round-robin rounds, 2-core Xeon @ 2.60GHz VM, 2026-12-17 13:12 UTC, after the spherical kernel's per-ray
+#: terms moved out of its tiles; a busier minute than the 09:35 calibration, about 1.2-1.3x slower throughout,
+#: with the same order of candidates). Plane-parallel is the cheaper geometry up to 12 nodes (0.59-0.89 of
+#: spherical) and the dearer one from 16 on (1.10-1.17x: its general kernel has no pixel tiles, the spherical
+#: kernel does); a spherical frame is about 2.6 ms per node plus 4 nodes' worth of per-pixel work. Only the
+#: order matters (:func:`candidate_models`), not the CPU's speed.
 _FRAME_MS = {
-    "plane-parallel": {2: 9.1, 3: 9.4, 4: 9.8, 6: 14.1, 8: 18.0, 12: 27.1, 16: 47.7, 24: 70.2, 32: 89.2},
-    "spherical": {2: 12.9, 3: 15.0, 4: 17.3, 6: 23.4, 8: 24.1, 12: 34.0, 16: 45.2, 24: 64.7, 32: 76.1},
+    "plane-parallel": {2: 9.8, 3: 11.9, 4: 13.0, 6: 18.6, 8: 23.0, 12: 35.8, 16: 57.0, 24: 86.8, 32: 106.9},
+    "spherical": {2: 15.7, 3: 20.2, 4: 20.6, 6: 27.0, 8: 31.9, 12: 40.3, 16: 51.7, 24: 74.4, 32: 92.5},
 }
 #: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and
