@@ -34,9 +34,7 @@ def materialize(tree, key):
         >>> materialize(x * 2.0, x[0]).tolist()
         [0.0, 2.0, 4.0]
     """
-    key = jnp.asarray(key)
-    pred = (key == key) | (key != key)
-    return jax.lax.cond(pred, lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
+    return jax.lax.cond(_true_unknown_to_xla(key), lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
 
 
 def computed_once(fn, operands, key):
@@ -53,8 +51,12 @@ def computed_once(fn, operands, key):
         >>> computed_once(lambda a: jnp.exp(-a), (x,), x[0]).round(3).tolist()
         [1.0, 0.368, 0.135]
     """
-    key = jnp.asarray(key)
-    pred = (key == key) | (key != key)
     out = jax.eval_shape(fn, *operands)
-    return jax.lax.cond(pred, lambda ops: fn(*ops),
+    return jax.lax.cond(_true_unknown_to_xla(key), lambda ops: fn(*ops),
                         lambda ops: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), out), tuple(operands))
+
+
+def _true_unknown_to_xla(key):
+    """``key == key or key != key``: true for every value of ``key`` (NaN included), not folded by XLA."""
+    key = jnp.asarray(key)
+    return (key == key) | (key != key)

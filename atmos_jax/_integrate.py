@@ -22,10 +22,11 @@ from ._view_nodes import (
     FIT_MU_MIN,
     evaluate_sun_path_fit,
     local_sun_cosine_bounds,
+    observer_top_lengths,
     path_lengths,
     sun_path_fit,
     sun_lengths_spherical,
-    top_lengths_up,
+    view_columns,
     view_nodes,
     view_nodes_from_ray_terms,
     view_nodes_node_major,
@@ -259,9 +260,7 @@ def _spherical_tile(cos_theta, phase_r, phase_m, ray, top0_r, top0_m, mu_sun, sc
     # view columns from the observer to each node: Chapman to the top from both ends (as inscattering_quadrature;
     # the Gauss-Legendre integration matrix of the nodes' own densities is cheaper but, measured against the
     # converged reference, less accurate for the steep aerosol profile: 6 nodes 0.58 -> 3.1 %, turbidity 6)
-    tops_r, tops_m = top_lengths_up(R + nodes.h, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
-    view_r = jnp.maximum(top0_r - tops_r, 0.0)
-    view_m = jnp.maximum(top0_m - tops_m, 0.0)
+    view_r, view_m = view_columns(nodes, top0_r, top0_m, rho_r, rho_m, H_r, H_m)
     if sun_fit is None:
         sun_r, sun_m = sun_lengths_spherical(R + nodes.h, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
     else:  # the local sun cosines lie in the fit's range (local_sun_cosine_bounds); the clip guards rounding
@@ -292,7 +291,11 @@ def band_sums(ext_r, ext_m, wr, wm, tau_r, tau_m):
     64 x 64 x 3 float64 benchmark: 4.17 against 4.48 ms for plain autodiff, Jacobians equal to 2e-16
     (ad hoc, the module patched, alternating in one process).
     """
-    _, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
+    return _weighted_node_sums(wr, wm, _transmittance(ext_r, ext_m, tau_r, tau_m)[1])
+
+
+def _weighted_node_sums(wr, wm, trans):
+    """``(sum_n wr T, sum_n wm T)`` for (n, P) weights and the (n, B, P) transmittance ``T``."""
     return sum_leading(wr[:, None, :] * trans), sum_leading(wm[:, None, :] * trans)
 
 
@@ -342,7 +345,7 @@ def band_sums_buffered(ext_r, ext_m, wr, wm, tau_r, tau_m, key):
     with 16 bands), and that loop ran unvectorised, 3-5x slower. Same values and JVP as ``band_sums``.
     """
     trans = computed_once(lambda *a: _transmittance(*a)[1], (ext_r, ext_m, tau_r, tau_m), key)
-    return sum_leading(wr[:, None, :] * trans), sum_leading(wm[:, None, :] * trans)
+    return _weighted_node_sums(wr, wm, trans)
 
 
 band_sums_buffered.defjvp(lambda primals, tangents: _node_sums_jvp(primals[:6], tangents[:6]), symbolic_zeros=True)
@@ -393,8 +396,7 @@ def inscattering_spherical(
     mu_sun = jnp.asarray(mu_sun, dtype)
     # the per-ray terms over the whole frame, once (in the tiles they were a dozen small programs per tile)
     ray = view_ray_terms(mu_view, mu_sun, h_c, True, k_r, k_m, h_m)
-    one = jnp.ones_like(ray.mu)
-    top0_r, top0_m = top_lengths_up(jnp.full_like(ray.mu, EARTH_RADIUS_M), ray.mu, one, one, height_r, height_m)
+    top0_r, top0_m = observer_top_lengths(ray.mu, height_r, height_m)
     consts = (mu_sun, sca_r, sca_m, ext_r, ext_m, height_r, height_m)
     per_pixel = (cos_theta, phase_r, phase_m, ray, top0_r, top0_m)
     # the sun-path fit, once per frame, over every local sun cosine the frame's rays can reach (geometry only: under

@@ -24,7 +24,7 @@ from ._optical import chapman_from_p, chapman_function, gauss_legendre_unit, opt
 
 __all__ = ["ViewNodes", "view_nodes", "view_nodes_node_major", "ViewRayTerms", "view_ray_terms",
            "view_nodes_from_ray_terms", "path_lengths", "sun_lengths_spherical",
-           "top_lengths_up", "fitted_sun_lengths", "SunPathFit", "sun_path_fit", "evaluate_sun_path_fit",
+           "top_lengths_up", "observer_top_lengths", "view_columns", "fitted_sun_lengths", "SunPathFit", "sun_path_fit", "evaluate_sun_path_fit",
            "local_sun_cosine_bounds",
            "FIT_MU_MIN"]
 
@@ -228,6 +228,22 @@ def top_lengths_up(r, mu, rho_r, rho_m, H_r, H_m):
     return l_r, l_m
 
 
+def observer_top_lengths(mu_up, H_r, H_m):
+    """Chapman optical lengths (m) from the observer (radius ``R``) to space along views of zenith cosine
+    ``mu_up >= 0``, both species (densities 1 at the observer)."""
+    one = jnp.ones_like(mu_up)
+    return top_lengths_up(jnp.full_like(mu_up, EARTH_RADIUS_M), mu_up, one, one, H_r, H_m)
+
+
+def view_columns(nodes: ViewNodes, top0_r, top0_m, rho_r, rho_m, H_r, H_m):
+    """Optical lengths (m) from the observer to each node along the (upward) view ray, both species:
+    ``l(0 -> top) - l(node -> top)`` (Chapman from both ends; ``top0_*`` from :func:`observer_top_lengths`,
+    ``rho_i`` the node densities), clipped at 0 against rounding near the observer."""
+    tops_r, tops_m = top_lengths_up(EARTH_RADIUS_M + nodes.h, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m,
+                                    H_r, H_m)
+    return jnp.maximum(top0_r - tops_r, 0.0), jnp.maximum(top0_m - tops_m, 0.0)
+
+
 def sun_lengths_spherical(r, mu_sun, rho_r, rho_m, H_r, H_m, sun_up):
     """Optical lengths from radius ``r`` toward the sun (local cosine ``mu_sun``, any sign), two species.
 
@@ -290,16 +306,10 @@ def path_lengths(nodes: ViewNodes, mu_view, H_r, H_m, spherical: bool, sun_path:
         l_m = _reference_optical_length(nodes, mu_view, H_m, n_sun)
         return rho_r.T, rho_m.T, l_r.T, l_m.T
     # Chapman: l(0 -> s) = l(0 -> top) - l(s -> top) along the (upward) view ray, plus the sun path
-    R = EARTH_RADIUS_M
-    r = R + nodes.h
-    mu_up = jnp.maximum(mu_view, 0.0)[None, :]
-    one = jnp.ones_like(mu_up)
-    top0_r, top0_m = top_lengths_up(jnp.full_like(mu_up, R), mu_up, one, one, H_r, H_m)
-    tops_r, tops_m = top_lengths_up(r, jnp.clip(nodes.mu_view, 0.0, 1.0), rho_r, rho_m, H_r, H_m)
-    sun_r, sun_m = sun_lengths_spherical(r, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
-    l_r = jnp.maximum(top0_r - tops_r, 0.0) + sun_r
-    l_m = jnp.maximum(top0_m - tops_m, 0.0) + sun_m
-    return rho_r, rho_m, l_r, l_m
+    top0_r, top0_m = observer_top_lengths(jnp.maximum(mu_view, 0.0)[None, :], H_r, H_m)
+    view_r, view_m = view_columns(nodes, top0_r, top0_m, rho_r, rho_m, H_r, H_m)
+    sun_r, sun_m = sun_lengths_spherical(EARTH_RADIUS_M + nodes.h, nodes.mu_sun, rho_r, rho_m, H_r, H_m, nodes.sun_up)
+    return rho_r, rho_m, view_r + sun_r, view_m + sun_m
 
 
 
