@@ -45,7 +45,7 @@ from jaxtyping import Array, Float
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
 from ._fusion import materialize
-from ._integrate import band_sums
+from ._node_sums import band_sums
 from ._numerics import float_array, safe_sqrt
 from ._sky import multiple_scattering_at, solve_multiple_scattering
 from ._view_nodes import path_lengths, view_nodes_node_major

@@ -16,7 +16,7 @@ import atmos_jax as aj
 from atmos_jax._band_optics import band_coefficients, band_wavelengths_m, phase_values
 from atmos_jax._integrate import inscattering_quadrature, inscattering_spherical
 from atmos_jax._optical import chapman_function
-from atmos_jax._view_nodes import FIT_MU_MIN, fitted_sun_lengths
+from atmos_jax._sun_path_fit import FIT_MU_MIN, fitted_sun_lengths
 
 Z, A = np.meshgrid(np.deg2rad(np.r_[np.linspace(0, 88, 9), 89.5, 90.0, 93.0]), np.deg2rad(np.arange(0, 360, 30)),
                    indexing="ij")
