@@ -171,7 +171,12 @@ def k_curve(wavelength: Float[ArrayLike, "..."], K: Float[ArrayLike, ""]) -> Flo
     dtype = lam_nm.dtype if jnp.issubdtype(lam_nm.dtype, jnp.floating) else jnp.result_type(float)
     table_nm, table_k = K_TABLE_V4
     k_ref = float(np.interp(K_REFERENCE_WAVELENGTH_M * 1e9, table_nm, table_k))
-    shape = jnp.interp(lam_nm, jnp.asarray(table_nm, dtype), jnp.asarray(table_k / k_ref, dtype))
+    # the interpolant as a sum of clipped ramps, one per table interval (np.interp's values, constant
+    # outside the table): elementwise, where jnp.interp's search and gathers cost XLA a dozen kernels
+    slopes = np.diff(table_k / k_ref) / np.diff(table_nm)
+    shape = jnp.full_like(lam_nm, table_k[0] / k_ref, dtype=dtype)
+    for lo, hi, slope in zip(table_nm[:-1].tolist(), table_nm[1:].tolist(), slopes.tolist()):  # Python floats: weak
+        shape = shape + slope * (jnp.clip(lam_nm, lo, hi) - lo)
     return K * shape
 
 

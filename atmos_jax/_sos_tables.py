@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -102,23 +103,54 @@ def _norm_legendre_np(mu: np.ndarray, n_modes: int, n_terms: int) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def _legendre_recurrence(n_modes: int, n_terms: int):
+    """Per-degree coefficients of :func:`norm_legendre_jnp`'s recurrence, vectors over the order ``m``.
+
+    ``Lambda_l = a_l mu Lambda_{l-1} - b_l Lambda_{l-2} + d_l Lambda_m^m`` for every ``m`` at once:
+    ``d_l = [l == m]``; ``a_l = sqrt(2m + 1)`` at ``l = m + 1``, ``(2l - 1) / sqrt(l^2 - m^2)`` and
+    ``b_l = sqrt((l - 1)^2 - m^2) / sqrt(l^2 - m^2)`` for ``l >= m + 2``; zero for ``l < m``.
+    Also ``c_m = prod_{k<=m} sqrt((2k - 1) / 2k)`` (``Lambda_m^m = c_m s^m``). NumPy, (L, M) and (M,).
+    """
+    m = np.arange(n_modes, dtype=np.float64)
+    a = np.zeros((n_terms, n_modes))
+    b = np.zeros((n_terms, n_modes))
+    d = np.zeros((n_terms, n_modes))
+    for l in range(n_terms):
+        d[l] = l == m
+        a[l] = np.where(l == m + 1, np.sqrt(2 * m + 1), 0.0)
+        deep = l >= m + 2
+        root = np.sqrt(np.where(deep, l * l - m * m, 1.0))
+        a[l] = np.where(deep, (2 * l - 1) / root, a[l])
+        b[l] = np.where(deep, np.sqrt(np.where(deep, (l - 1) ** 2 - m * m, 0.0)) / root, 0.0)
+    c = np.cumprod(np.concatenate([[1.0], np.sqrt((2 * m[1:] - 1) / (2 * m[1:]))]))
+    return a, b, d, c
+
+
 def norm_legendre_jnp(mu, n_modes: int, n_terms: int):
-    """Normalised associated Legendre functions (as ``_norm_legendre_np``) in JAX for a traced scalar ``mu``: (M, L)."""
+    """Normalised associated Legendre functions (as ``_norm_legendre_np``) in JAX for a traced scalar ``mu``: (M, L).
+
+    The degree recurrence runs over ``l`` on vectors of every order ``m`` at once (coefficients from
+    ``_legendre_recurrence``): about ``5 L`` small operations rather than ``5 M L`` scalar ones,
+    which XLA would compile into a hundred-odd scalar kernels per program.
+    """
+    a, b, d, c = _legendre_recurrence(int(n_modes), int(n_terms))
+    dtype = jnp.result_type(mu, jnp.float32)
     s = safe_sqrt(1.0 - mu * mu)
-    rows = []
-    for m in range(n_modes):
-        pmm = jnp.ones_like(mu)
-        for k in range(1, m + 1):
-            pmm = pmm * np.sqrt((2 * k - 1) / (2 * k)) * s
-        row = [jnp.zeros_like(mu)] * n_terms
-        if m < n_terms:
-            row[m] = pmm
-        if m + 1 < n_terms:
-            row[m + 1] = np.sqrt(2 * m + 1) * mu * pmm
-        for l in range(m + 2, n_terms):
-            row[l] = ((2 * l - 1) * mu * row[l - 1] - np.sqrt((l - 1) ** 2 - m * m) * row[l - 2]) / np.sqrt(l * l - m * m)
-        rows.append(jnp.stack(row))
-    return jnp.stack(rows)
+    s_m = jnp.broadcast_to(s[..., None], s.shape + (n_modes,))
+    powers = jnp.cumprod(jnp.where(np.arange(n_modes) == 0, 1.0, s_m), axis=-1)  # s^m, exact at s = 0
+    pmm = jnp.asarray(c, dtype) * powers  # (..., M): Lambda_m^m
+    mu_v = jnp.asarray(mu, dtype)[..., None]
+
+    def degree(carry, coef):  # Lambda_l from Lambda_{l-1}, Lambda_{l-2}
+        prev2, prev1 = carry
+        a_l, b_l, d_l = coef
+        row = a_l * mu_v * prev1 - b_l * prev2 + d_l * pmm
+        return (prev1, row), row
+
+    zero = jnp.zeros_like(pmm)
+    _, rows = jax.lax.scan(degree, (zero, zero), tuple(jnp.asarray(x, dtype) for x in (a, b, d)))
+    return jnp.moveaxis(rows, 0, -1)  # (..., M, L)
 
 
 @functools.lru_cache(maxsize=32)
