@@ -11,6 +11,8 @@ one-off compile) and relative error of AOD(550), v and g.
 The JAX fit differentiates the quadrature with its view nodes frozen
 (``Model(differentiate_nodes=False)``, as ``fitting`` does): same residuals, a Jacobian
 about 6x cheaper; both solvers then converge to the same point to < 1e-5 of the parameters.
+The solver sees the residual through ``fitting.dense_jacobian`` (as ``fitting``'s own solves do):
+value and Jacobian in one forward-mode pass per step, the solver's linear map a product with it.
 """
 
 from __future__ import annotations
@@ -48,6 +50,10 @@ def residual(theta, args):
     return ((model - data) / sigma).reshape(-1)
 
 
+#: the residual as the solver sees it: the same values, the Jacobian materialised once per step
+SOLVER_RESIDUAL = fitting.dense_jacobian(residual)
+
+
 def run(quick: bool = False) -> dict:
     n = 64 if quick else 128
     with jax.enable_x64(True):
@@ -68,7 +74,7 @@ def run(quick: bool = False) -> dict:
 
         @jax.jit
         def fit(t0, args):
-            sol = optx.least_squares(residual, solver, t0, args=args, max_steps=200, throw=False)
+            sol = optx.least_squares(SOLVER_RESIDUAL, solver, t0, args=args, max_steps=200, throw=False)
             return sol.value, sol.stats["num_steps"]
 
         t0 = time.perf_counter()

@@ -123,7 +123,7 @@ def markdown(res: dict, meta: dict) -> str:
         L += ["", f"## Fitting ({ft['pixels']} pixels x 3, free AOD(550), v, g; 1 % noise; both from the package's "
               "default start)", "",
               "| solver | time s | evaluations | max rel param error |", "|---|---|---|---|",
-              f"| optimistix LM, autodiff Jacobian with frozen view nodes (jit) | {ft['jax']['time_s']:.2f} "
+              f"| optimistix LM, autodiff Jacobian with frozen view nodes, materialised once per step (`fitting.dense_jacobian`; jit) | {ft['jax']['time_s']:.2f} "
               f"({ft['jax']['time_with_compile_s']:.2f} incl. compile) | {ft['jax']['steps']} steps | "
               f"{max(ft['jax']['rel_error']):.2e} |",
               f"| scipy least_squares LM, 2-point FD, NumPy model | {ft['scipy']['time_s']:.2f} | "

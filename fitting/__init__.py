@@ -54,6 +54,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_manifest": ("ManifestItem", "manifest_items", "read_manifest"),
     "_dask": ("require_dask",),
     "_levenberg_marquardt": ("LevenbergMarquardt",),
+    "_dense_jacobian": ("dense_jacobian",),
     "_least_squares": ("residuals",),
     "_solve": ("ms_update_arrays",),
 }
@@ -106,5 +107,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._manifest import ManifestItem, manifest_items, read_manifest  # noqa: F401
     from ._dask import require_dask  # noqa: F401
     from ._levenberg_marquardt import LevenbergMarquardt  # noqa: F401
+    from ._dense_jacobian import dense_jacobian  # noqa: F401
     from ._least_squares import residuals  # noqa: F401
     from ._solve import ms_update_arrays  # noqa: F401

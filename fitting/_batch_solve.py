@@ -3,8 +3,8 @@
 The batch is a stack of :class:`~fitting._least_squares.FitArgs` (every array leaf gets
 a leading axis of length B; the static ``Model``, free set and observation settings are
 identical within a batch) and a (B, n) stack of starts. :func:`solve_batch` runs
-``optimistix.least_squares`` on the module-level ``fitting._least_squares.residuals``
-over the batch axis in one compiled program, :func:`items_per_step` items at a time
+``optimistix.least_squares`` on the module-level ``fitting._least_squares.solver_residuals``
+(the residuals with a dense-Jacobian JVP) over the batch axis in one compiled program, :func:`items_per_step` items at a time
 (``jax.lax.map`` with ``batch_size``): on accelerators the whole batch in one ``jax.vmap``
 (optimistix's solve is a ``while_loop`` whose carry holds each item's own damping and step
 state; a vmapped ``while_loop`` freezes an item's state once its own termination test is
@@ -36,9 +36,10 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import InputError
-from ._least_squares import FitArgs, MSLinearization, residuals, sum_of_squares, zero_ms_linearization
+from ._least_squares import FitArgs, MSLinearization, solver_residuals, zero_ms_linearization
 from ._observation import Observation
-from ._solve import MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, LSQSolution, make_solver, ms_update_arrays
+from ._solve import (MAX_STEPS_CODE, MS_GAP_TOLERANCE, MS_MAX_ITERATIONS, LSQSolution, make_solver, ms_update_arrays,
+                     solution_cost)
 
 __all__ = ["BATCH_SOLVERS", "ROW_BUCKET_MIN", "padded_rows", "pad_observation", "stack_args", "solve_batch",
            "batch_solve_function", "n_batch_devices", "items_per_step"]
@@ -107,8 +108,8 @@ def _batch_solver(name: str, rtol: float, atol: float):
 
 
 def _solve_one(theta0, args, solver, max_steps):
-    sol = optx.least_squares(residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
-    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * sum_of_squares(residuals(sol.value, args))
+    sol = optx.least_squares(solver_residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
+    return sol.value, sol.result, sol.stats["num_steps"], solution_cost(sol, args)
 
 
 def _solve_many(theta0, args, solver, max_steps, width):

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._dense_jacobian import dense_jacobian
 from ._errors import InputError
 from ._observation import Observation
 from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonical_values
@@ -35,7 +36,7 @@ from ._parameters import DEFAULT_FIXED, PARAMETER_ORDER, FreeParameters, canonic
 __all__ = ["FitArgs", "residuals", "predicted_radiance", "profiled_exposure", "make_args", "params_from_theta",
            "whitened_residuals", "robust_transform", "aod_residuals", "SITE_NAMES", "MSLinearization",
            "multiple_scattering_rows", "single_scattering_rows", "expanded_multiple_scattering",
-           "residuals_from_prediction", "zero_ms_linearization", "sum_of_squares"]
+           "residuals_from_prediction", "zero_ms_linearization", "sum_of_squares", "solver_residuals"]
 
 #: the observer's site, fixed ``atmos_jax.Params`` fields every fit carries (``fixed={"altitude_m": 230}``):
 #: altitude above sea level (m, default 0) and surface pressure (hPa, default the standard atmosphere's there)
@@ -249,6 +250,11 @@ def residuals(theta: Float[Array, " n"], args: FitArgs) -> Float[Array, " M"]:
     transform, then the direct-sun AOD block :func:`aod_residuals` (Gaussian, no robust transform)
     when the observation carries one."""
     return residuals_from_prediction(theta, predicted_radiance(theta, args), args)
+
+
+#: :func:`residuals` as the Gauss-Newton solvers see it: same values, its derivative a dense Jacobian computed in
+#: one forward-mode pass (``fitting._dense_jacobian``), so every use of the solver's linear map is a small product
+solver_residuals = dense_jacobian(residuals)
 
 
 def residuals_from_prediction(theta, pred, args: FitArgs):

@@ -33,10 +33,11 @@ from ._errors import InputError
 from ._levenberg_marquardt import LevenbergMarquardt
 from ._least_squares import (FitArgs, MSLinearization, expanded_multiple_scattering, multiple_scattering_rows,
                              params_from_theta, residuals, residuals_from_prediction, single_scattering_rows,
-                             sum_of_squares, zero_ms_linearization)
+                             solver_residuals, sum_of_squares, zero_ms_linearization)
 
 __all__ = ["solve", "SOLVERS", "result_message", "LSQSolution", "make_solver", "ms_linearization",
-           "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE", "ms_update_arrays", "MAX_STEPS_CODE", "solve_arrays"]
+           "MS_MAX_ITERATIONS", "MS_GAP_TOLERANCE", "ms_update_arrays", "MAX_STEPS_CODE", "solve_arrays",
+           "solution_cost"]
 
 SOLVERS = ("lm", "dogleg", "gauss-newton", "bfgs")
 
@@ -71,12 +72,22 @@ def make_solver(name: str, rtol: float, atol: float):
     raise InputError(f"unknown solver {name!r}", f"use one of {', '.join(SOLVERS)}")
 
 
+def solution_cost(sol, args):
+    """``0.5 sum r^2`` at ``sol.value``: from the residual the Gauss-Newton solvers keep for their last
+    accepted point (which ``sol.value`` is), so the program holds no extra model evaluation; evaluated
+    anew for the others (BFGS)."""
+    residual = getattr(getattr(sol.state, "f_info", None), "residual", None)
+    if residual is None:
+        residual = residuals(sol.value, args)
+    return 0.5 * sum_of_squares(residual)
+
+
 def _solve_impl(theta0, args, solver, max_steps):
     if isinstance(solver, optx.BFGS):
         sol = optx.minimise(_half_sum_of_squares, solver, theta0, args=args, max_steps=max_steps, throw=False)
     else:
-        sol = optx.least_squares(residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
-    return sol.value, sol.result, sol.stats["num_steps"], 0.5 * sum_of_squares(residuals(sol.value, args))
+        sol = optx.least_squares(solver_residuals, solver, theta0, args=args, max_steps=max_steps, throw=False)
+    return sol.value, sol.result, sol.stats["num_steps"], solution_cost(sol, args)
 
 
 def solve_arrays(theta0, args, solver, max_steps):
