@@ -11,12 +11,15 @@ proposal does not change (the damping is negligible against ``J^T J``), and opti
 goes on rejecting for 15-25 steps until the damping finally shrinks the step below the
 Cauchy tolerance. Measured on the batch benchmark's photos (4096 pixels, ``fast``
 model): 20-33 steps where the optimum was reached in 4-5, each step a residual and a
-Jacobian.
+Jacobian. And after an accepted step close to the optimum, the Cauchy test still needs
+two more steps whose changes are all below its tolerance: steps that move the estimates by
+1e-7 of a standard error, each a residual and a Jacobian (on ``benchmarks.bench_fitting``'s
+photo, 2 of 6 steps).
 
 :class:`LevenbergMarquardt` is optimistix's solver (same descent, trust region, Cauchy
-test) with one more way to stop: after a REJECTED step, when the Gauss-Newton decrement at
-the last accepted point is below ``stall_chi2``, the solve ends there with
-``RESULTS.successful``. The decrement is the chi^2 (= 2 x loss) the UNDAMPED Gauss-Newton
+test) with one more way to stop: after any step, once a point has been accepted, when the
+Gauss-Newton decrement at the last accepted point is below ``stall_chi2``, the solve ends
+there with ``RESULTS.successful``. The decrement is the chi^2 (= 2 x loss) the UNDAMPED Gauss-Newton
 step would gain to first order, ``|J delta|^2`` with ``delta`` the least-squares solution
 of ``J delta = -r`` (equivalently ``g^T (J^T J)^-1 g``, ``g = J^T r``): no step of any
 length gains more in the linear model. Below 1e-6 the point is stationary to 1e-3
@@ -24,7 +27,10 @@ standard errors (the decrement is the squared Mahalanobis length of the step), w
 the parameters' coordinates, and the loss can no longer tell further steps from
 rounding. The undamped step is used, not the damped proposal, so that steps shortened by
 a grown damping (a curved valley, far from the optimum) never stop the solve. The test
-materialises the (M, n) Jacobian and solves it by QR, only after a rejection.
+materialises the (M, n) Jacobian and solves it by QR: a small cost when the residual comes
+through :func:`fitting.dense_jacobian` (the Jacobian is then stored), a tangent pass of the
+model per step otherwise. ``stall_chi2`` is in chi^2, so the residuals must be whitened (as
+``fitting``'s are); ``stall_chi2=0`` gives optimistix's own stopping rule.
 
 Example:
     >>> solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8)                      # doctest: +SKIP
@@ -42,13 +48,13 @@ import optimistix as optx
 
 __all__ = ["LevenbergMarquardt", "STALL_CHI2"]
 
-#: after a rejected step, a Gauss-Newton decrement (chi^2) below this ends the solve
+#: after any step (once a point was accepted), a Gauss-Newton decrement (chi^2) below this ends the solve
 STALL_CHI2 = 1e-6
 
 
 class LevenbergMarquardt(optx.AbstractGaussNewton):
-    """``optimistix.LevenbergMarquardt`` that also stops when, after a rejected step, the undamped Gauss-Newton
-    step would gain less than ``stall_chi2`` in chi^2 (first order); see the module docstring."""
+    """``optimistix.LevenbergMarquardt`` that also stops when the undamped Gauss-Newton step from the last accepted
+    point would gain less than ``stall_chi2`` in chi^2 (first order); see the module docstring."""
 
     rtol: float
     atol: float
@@ -70,7 +76,6 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
 
     def terminate(self, fn, y, args, options, state, tags):
         done, result = super().terminate(fn, y, args, options, state, tags)
-        rejected = state.num_steps_since_acceptance > 0
 
         def gauss_newton_decrement(_):
             # the undamped Gauss-Newton step at the last accepted point and the chi^2 it would gain there
@@ -82,5 +87,6 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
             return sum(jnp.sum(x * x) for x in jax.tree_util.tree_leaves(jd))
 
         dtype = jax.tree_util.tree_leaves(state.f_info.residual)[0].dtype
-        gain = jax.lax.cond(rejected, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, dtype), None)
-        return done | (rejected & (gain < self.stall_chi2)), result
+        check = state.num_accepted_steps > 0  # a point to test: after any later step, accepted or rejected
+        gain = jax.lax.cond(check, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, dtype), None)
+        return done | (check & (gain < self.stall_chi2)), result

@@ -12,15 +12,44 @@ def _rosenbrock(y, args):
     return jnp.stack([10.0 * (y[1] - y[0] ** 2), 1.0 - y[0]])
 
 
-def test_far_from_the_optimum_it_takes_optimistix_steps_exactly():
-    """Rejected steps far from the optimum propose large chi^2 changes: the extra stop never fires."""
+def test_without_the_extra_stop_it_takes_optimistix_steps_exactly():
+    """stall_chi2=0: the same descent, trust region and Cauchy test as optimistix's LM, step for step."""
+    y0 = jnp.asarray([-1.2, 1.0])
+    ref = optx.least_squares(_rosenbrock, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
+    ours = optx.least_squares(_rosenbrock, LevenbergMarquardt(rtol=1e-10, atol=1e-10, stall_chi2=0.0), y0, throw=False)
+    assert ours.result == optx.RESULTS.successful
+    assert int(ours.stats["num_steps"]) == int(ref.stats["num_steps"]) > 5
+    np.testing.assert_array_equal(np.asarray(ours.value), np.asarray(ref.value))
+
+
+def test_far_from_the_optimum_the_extra_stop_never_fires():
+    """Along Rosenbrock's curved valley (rejections, large decrements) the solve goes on; it ends once the
+    Gauss-Newton step from the last accepted point would gain < STALL_CHI2, no later than optimistix's."""
     y0 = jnp.asarray([-1.2, 1.0])
     ref = optx.least_squares(_rosenbrock, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
     ours = optx.least_squares(_rosenbrock, LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
     assert ours.result == optx.RESULTS.successful
-    assert int(ours.stats["num_steps"]) == int(ref.stats["num_steps"]) > 5
-    np.testing.assert_allclose(np.asarray(ours.value), [1.0, 1.0], atol=1e-8)
-    np.testing.assert_array_equal(np.asarray(ours.value), np.asarray(ref.value))
+    assert 5 < int(ours.stats["num_steps"]) <= int(ref.stats["num_steps"])
+    r = _rosenbrock(ours.value, None)
+    assert float(r @ r) < STALL_CHI2  # the optimum's chi^2 is 0: the decrement bounds what is left
+    np.testing.assert_allclose(np.asarray(ours.value), [1.0, 1.0], atol=1e-3)
+
+
+def test_an_accepted_step_at_the_optimum_ends_the_solve():
+    """Started near the optimum of a whitened linear problem: one accepted step reaches it; the Cauchy test
+    would need more, the decrement there (0 to rounding) ends the solve."""
+    rng = np.random.default_rng(5)
+    a = jnp.asarray(rng.standard_normal((40, 3)))
+    b = jnp.asarray(rng.standard_normal(40))
+    fn = lambda y, args: a @ y - b  # noqa: E731
+    y_best = jnp.linalg.lstsq(a, b)[0]
+    y0 = y_best + 0.1
+    ref = optx.least_squares(fn, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
+    ours = optx.least_squares(fn, LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
+    assert ours.result == optx.RESULTS.successful
+    assert int(ours.stats["num_steps"]) < int(ref.stats["num_steps"])
+    d = a @ (ours.value - y_best)
+    assert float(d @ d) < STALL_CHI2
 
 
 def _inexact_jacobian_problem(eps):
