@@ -136,8 +136,10 @@ def _row_coefficients(mu_v, sun_dir, params, model, n_points: int):
                                                                                     (n_rows, n_points, 1))], -1)
     a_r, a_m = _phase_free(samples.reshape(-1, 3), sun_dir, params, model)  # (Z n, C)
     both = jnp.concatenate([a_r, a_m], -1).reshape(n_rows, n_points, -1)
-    return jnp.einsum("kl,zlc->zkc", jnp.asarray(np.linalg.inv(np.vander(y, n_points, increasing=True)), dtype),
-                      both)
+    # the (k, l) inverse Vandermonde applied as n_points^2 scaled sums, elementwise: as a dot (einsum) XLA on
+    # CPU hands this small product to a library call that took longer than the row model itself
+    inv = np.linalg.inv(np.vander(y, n_points, increasing=True)).tolist()
+    return jnp.stack([sum(inv[k][l] * both[:, l] for l in range(n_points)) for k in range(n_points)], axis=1)
 
 
 def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int = 64,
@@ -169,9 +171,11 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int
     ms_field = None if model.multiple_scattering == "none" else solve_multiple_scattering(sun_dir, params, model)
     u, c = _grid(n_zenith, n_azimuth, dtype)
     coef = _row_coefficients(u * u, sun_dir, params, model, n_points)  # (nz, k, 2C)
-    acc = coef[:, n_points - 1][:, None, :]
-    for k in range(n_points - 2, -1, -1):
-        acc = acc * c[None, :, None] + coef[:, k][:, None, :]  # (nz, na, 2C)
+    # the columns' polynomial as a product with their powers (na, k): a dot's result is a buffer, which the
+    # lookup's gathers then read (an elementwise table was fused into them and recomputed per gathered
+    # element: the 512 x 512 build + lookup 6.2 -> 9.3 ms, ad hoc)
+    powers = jnp.stack([c**k for k in range(n_points)], axis=-1)
+    acc = jnp.einsum("zkc,ak->zac", coef, powers)  # (nz, na, 2C)
     C = acc.shape[-1] // 2
     return SkyViewTable(acc[..., :C], acc[..., C:], sun_dir, params, model, ms_field)
 
