@@ -44,7 +44,7 @@ from jaxtyping import Array, Float
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
-from ._fusion import materialize
+from ._fusion import computed_once, materialize
 from ._node_sums import band_sums
 from ._numerics import float_array, safe_sqrt
 from ._sky import multiple_scattering_at, solve_multiple_scattering
@@ -136,10 +136,15 @@ def _row_coefficients(mu_v, sun_dir, params, model, n_points: int):
                                                                                     (n_rows, n_points, 1))], -1)
     a_r, a_m = _phase_free(samples.reshape(-1, 3), sun_dir, params, model)  # (Z n, C)
     both = jnp.concatenate([a_r, a_m], -1).reshape(n_rows, n_points, -1)
-    # the (k, l) inverse Vandermonde applied as n_points^2 scaled sums, elementwise: as a dot (einsum) XLA on
-    # CPU hands this small product to a library call that took longer than the row model itself
+    # the (k, l) inverse Vandermonde applied as n_points^2 scaled sums, elementwise (as a dot XLA on CPU hands
+    # this small product to a library call), into a buffer of its own: fused, the sums (and the row model
+    # behind them) went into every pixel's polynomial and were recomputed per pixel
     inv = np.linalg.inv(np.vander(y, n_points, increasing=True)).tolist()
-    return jnp.stack([sum(inv[k][l] * both[:, l] for l in range(n_points)) for k in range(n_points)], axis=1)
+
+    def combine(both):
+        return jnp.stack([sum(inv[k][l] * both[:, l] for l in range(n_points)) for k in range(n_points)], axis=1)
+
+    return computed_once(combine, (both,), sun_dir[2])
 
 
 def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int = 64,
