@@ -5,7 +5,7 @@
 linear map to ``lineax``: the damped solve materialises it (a ``vmap`` of the
 linear map over the parameters), the trust region applies it once more, and
 the stall test of :class:`fitting.LevenbergMarquardt` materialises it again
-after a rejected step. Each of those applications is a copy of the model's
+at every step. Each of those applications is a copy of the model's
 tangent program in the solver's XLA program (compiled once each) and a pass
 over every pixel at run time (run each time).
 

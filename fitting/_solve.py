@@ -1,7 +1,7 @@
 """Solving the least squares of :mod:`fitting._least_squares` with optimistix.
 
-Solvers: ``lm`` (:class:`fitting.LevenbergMarquardt`: optimistix's, also stopping after a rejected
-step once the Gauss-Newton decrement is under 1e-6 in chi^2; default), ``dogleg``,
+Solvers: ``lm`` (:class:`fitting.LevenbergMarquardt`: optimistix's, also stopping once the Gauss-Newton
+decrement at the last accepted point is under 1e-6 in chi^2; default), ``dogleg``,
 ``gauss-newton``, ``bfgs`` (``optx.minimise`` on ``0.5 sum r^2``). Every
 solve runs with ``throw=False``; the outcome is kept as the ``optx.RESULTS``
 member itself (``LSQSolution.result``); :func:`result_message` only turns it into
