@@ -15,6 +15,7 @@ here, with zero derivative outside).
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -44,8 +45,10 @@ def _aerosol_moments(params, model, n_terms: int, dtype):
     g = jnp.asarray(params.g, dtype)
     g = jnp.where(g > G_MAX, G_MAX, jnp.where(g < G_MIN, G_MIN, g))  # full derivative at the bounds (clip halves it)
     if model.aerosol_phase == "hg":
-        # g^l as a running product: exact, with the right derivative l g^(l-1) also at g = 0
-        return jnp.cumprod(jnp.concatenate([jnp.ones((1,), dtype), jnp.broadcast_to(g, (n_terms,))]))
+        # g^l as a running product (a scan: jnp.cumprod's associative scan costs XLA a dozen small kernels, its
+        # JVP more): exact, with the right derivative l g^(l-1) also at g = 0
+        _, powers = jax.lax.scan(lambda acc, _: (acc * g, acc * g), jnp.ones_like(g), None, length=n_terms)
+        return jnp.concatenate([jnp.ones((1,), dtype), powers])
     x, w = np.polynomial.legendre.leggauss(256)
     p = cornette_shanks_phase(jnp.asarray(x, dtype), g) * (4.0 * jnp.pi)
     leg = np.polynomial.legendre.legvander(x, n_terms).T  # (L+1, 256)

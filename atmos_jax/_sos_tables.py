@@ -137,9 +137,9 @@ def norm_legendre_jnp(mu, n_modes: int, n_terms: int):
     a, b, d, c = _legendre_recurrence(int(n_modes), int(n_terms))
     dtype = jnp.result_type(mu, jnp.float32)
     s = safe_sqrt(1.0 - mu * mu)
-    s_m = jnp.broadcast_to(s[..., None], s.shape + (n_modes,))
-    powers = jnp.cumprod(jnp.where(np.arange(n_modes) == 0, 1.0, s_m), axis=-1)  # s^m, exact at s = 0
-    pmm = jnp.asarray(c, dtype) * powers  # (..., M): Lambda_m^m
+    # s^m as a running product (a scan: exact at s = 0, and cheaper to compile than jnp.cumprod)
+    _, powers = jax.lax.scan(lambda acc, _: (acc * s, acc), jnp.ones_like(s), None, length=n_modes)
+    pmm = jnp.asarray(c, dtype) * jnp.moveaxis(powers, 0, -1)  # (..., M): Lambda_m^m = c_m s^m
     mu_v = jnp.asarray(mu, dtype)[..., None]
 
     def degree(carry, coef):  # Lambda_l from Lambda_{l-1}, Lambda_{l-2}
