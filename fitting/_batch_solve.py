@@ -1,16 +1,16 @@
 """A vectorized Levenberg-Marquardt over a batch of fits: one compile per shape.
 
-The batch is a stack of :class:`~fitting._least_squares.FitArgs` (every array leaf gets
-a leading axis of length B; the static ``Model``, free set and observation settings are
-identical within a batch) and a (B, n) stack of starts. :func:`solve_batch` runs
-``optimistix.least_squares`` on the module-level ``fitting._least_squares.solver_residuals``
-(the residuals with a dense-Jacobian JVP) over the batch axis in one compiled program, :func:`items_per_step` items at a time
-(``jax.lax.map`` with ``batch_size``): on accelerators the whole batch in one ``jax.vmap``
-(optimistix's solve is a ``while_loop`` whose carry holds each item's own damping and step
-state; a vmapped ``while_loop`` freezes an item's state once its own termination test is
-true, so every item takes exactly the steps of its own single fit, the loop running until
-the slowest item is done); on CPU one item at a time inside the program (faster there: see
-:func:`items_per_step`). Either way each item's arithmetic is that of its single fit.
+The batch is a stack of :class:`~fitting._least_squares.FitArgs` (every array leaf gets a leading
+axis of length B; the static ``Model``, free set and observation settings are identical within a
+batch) and a (B, n) stack of starts. :func:`solve_batch` runs ``optimistix.least_squares`` on the
+module-level ``fitting._least_squares.solver_residuals`` (the residuals with a dense-Jacobian JVP)
+over the batch axis in one compiled program, :func:`items_per_step` items at a time (``jax.lax.map``
+with ``batch_size``): on accelerators the whole batch in one ``jax.vmap`` (optimistix's solve is a
+``while_loop`` whose carry holds each item's own damping and step state; a vmapped ``while_loop``
+freezes an item's state once its own termination test is true, so every item takes exactly the steps
+of its own single fit, the loop running until the slowest item is done); on CPU one item at a time
+inside the program (faster there: see :func:`items_per_step`). Either way each item's arithmetic is
+that of its single fit.
 
 Rows are padded to a few fixed counts (:func:`padded_rows`: 256 x 2^k) with weight 0,
 which change neither the residuals nor the Jacobian's normal equations, so frames of

@@ -33,8 +33,9 @@ __all__ = ["dense_jacobian", "value_and_jacobian"]
 
 
 def value_and_jacobian(fn, theta, args):
-    """``fn(theta, args)`` (M,) and its Jacobian (n, M) in ONE forward-mode pass: ``n`` tangents vmapped,
-    the value computed once (``out_axes=None``)."""
+    """``fn(theta, args)`` and its Jacobian in ONE forward-mode pass: ``n`` tangents vmapped, the value computed
+    once (``out_axes=None``). ``fn`` may return any pytree of arrays; each Jacobian leaf has a leading axis of
+    length ``n`` (an (M,) output gives an (n, M) Jacobian)."""
     eye = jnp.eye(theta.shape[-1], dtype=theta.dtype)
     return jax.vmap(lambda d: jax.jvp(lambda t: fn(t, args), (theta,), (d,)), out_axes=(None, 0))(eye)
 

@@ -35,6 +35,7 @@ import numpy as np
 
 import atmos_jax
 
+from ._dense_jacobian import value_and_jacobian
 from ._least_squares import FitArgs, aod_residuals, predicted_radiance, profiled_exposure, robust_transform
 from ._parameters import C_UNIT, coordinate_name
 
@@ -112,12 +113,11 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
 def _linearize_impl(theta, args: FitArgs):
     """Model values m (N, C) and the profiled exposure e (C,), with their derivatives (n, N, C) and (n, C)
     w.r.t. theta, in one forward pass (the exposure is ``_least_squares.profiled_exposure``: one implementation)."""
-    def f(t):
+    def f(t, args):
         m = predicted_radiance(t, args)
         return m, profiled_exposure(m, args.obs)
 
-    eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
-    return jax.vmap(lambda d: jax.jvp(f, (theta,), (d,)), out_axes=(None, 0))(eye)
+    return value_and_jacobian(f, theta, args)
 
 
 def _linearize_arrays(theta, args: FitArgs):

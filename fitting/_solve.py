@@ -29,6 +29,7 @@ import optimistix as optx
 
 import atmos_jax
 
+from ._dense_jacobian import value_and_jacobian
 from ._errors import InputError
 from ._levenberg_marquardt import LevenbergMarquardt
 from ._least_squares import (FitArgs, MSLinearization, expanded_multiple_scattering, multiple_scattering_rows,
@@ -102,9 +103,7 @@ def ms_update_arrays(theta, args):
     tangents), the whole model's cost there, and how far ``args.ms_linear`` (required) was off there: the
     2-norm of the change of the residual vector when it is replaced by the new expansion. A program of
     arrays (vmapped by the batch solver)."""
-    eye = jnp.eye(theta.shape[0], dtype=theta.dtype)
-    value, jac = jax.vmap(lambda d: jax.jvp(lambda t: multiple_scattering_rows(t, args), (theta,), (d,)),
-                          out_axes=(None, 0))(eye)
+    value, jac = value_and_jacobian(multiple_scattering_rows, theta, args)
     # the single-scattered part once, for both residual vectors (old expansion and new one)
     single = single_scattering_rows(params_from_theta(theta, args), args,
                                      args.model.replace(multiple_scattering="none"))

@@ -19,6 +19,7 @@ def test_without_the_extra_stop_it_takes_optimistix_steps_exactly():
     ours = optx.least_squares(_rosenbrock, LevenbergMarquardt(rtol=1e-10, atol=1e-10, stall_chi2=0.0), y0, throw=False)
     assert ours.result == optx.RESULTS.successful
     assert int(ours.stats["num_steps"]) == int(ref.stats["num_steps"]) > 5
+    np.testing.assert_allclose(np.asarray(ours.value), [1.0, 1.0], atol=1e-8)
     np.testing.assert_array_equal(np.asarray(ours.value), np.asarray(ref.value))
 
 
