@@ -13,13 +13,25 @@ import numpy as np
 __all__ = ["timed", "hemisphere_dirs", "machine_info"]
 
 
-def timed(fn, repeats: int = 5):
-    """(first-call seconds (compile + run), median seconds of ``repeats`` later calls, all times)."""
+def timed(fn, repeats: int = 5, warmup: int = 3, warmup_s: float = 0.5):
+    """(first-call seconds (compile + run), median seconds of ``repeats`` later calls, all times).
+
+    Between the first call and the timed ones, ``warmup`` untimed calls (fewer when they take over
+    ``warmup_s`` in all, at least one): the first calls after a compile pay one-off costs (the
+    allocator's first pages for the outputs, cold caches) that a steady stream of frames does not;
+    on the 2-core VM they put a 512 x 512 ``render_rows`` frame at 1.0-1.7 ms against 0.55-0.75 ms
+    steady (ad hoc, blocks of 9 calls in one process).
+    """
     import jax
 
     t0 = time.perf_counter()
     jax.block_until_ready(fn())
     first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(max(1, warmup)):
+        jax.block_until_ready(fn())
+        if time.perf_counter() - t0 > warmup_s:
+            break
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()

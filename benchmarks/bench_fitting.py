@@ -28,7 +28,7 @@ import scipy.optimize
 import atmos_jax as aj
 import fitting
 
-from . import hemisphere_dirs, numpy_reference
+from . import hemisphere_dirs, numpy_reference, timed
 
 FREE = ("aod550", "v", "g")
 MODEL = aj.Model(nodes=8)  # spherical, Chapman sun path, RGB (the data)
@@ -90,6 +90,14 @@ def run(quick: bool = False) -> dict:
         jax_time = float(np.median(runs))
         th_jax = np.asarray(sol[0])
         steps = int(sol[1])
+        # the solve's floor: each step evaluates the residual and its Jacobian once (one forward-mode pass),
+        # so ``steps`` of these bound the fit's time from below at this start; the forward alone for scale
+        forward = jax.jit(residual)
+        # (the JVP of the solver's residual: the value and the whole Jacobian in one pass, as a solver step)
+        value_jac = jax.jit(lambda t, a: jax.jvp(lambda x: SOLVER_RESIDUAL(x, a), (t,), (jnp.ones_like(t),)))
+        th0 = jnp.asarray(theta0)
+        _, forward_s, _ = timed(lambda: forward(th0, args), repeats=9)
+        _, value_jac_s, _ = timed(lambda: value_jac(th0, args), repeats=9)
         K = float(truth.K)
 
         def fun(th):
@@ -114,8 +122,12 @@ def run(quick: bool = False) -> dict:
                             jnp.asarray(th_jax), args)) ** 2))),
                scipy=dict(time_s=scipy_time, nfev=int(res.nfev), theta=values(res.x).tolist(), rel_error=err_sp.tolist(),
                           cost=float(res.cost)),
-               speedup=scipy_time / jax_time, speedup_with_compile=scipy_time / jax_first)
+               speedup=scipy_time / jax_time, speedup_with_compile=scipy_time / jax_first,
+               floor=dict(forward_ms=forward_s * 1e3, value_and_jacobian_ms=value_jac_s * 1e3,
+                          steps_times_value_and_jacobian_ms=steps * value_jac_s * 1e3,
+                          speedup_at_floor=scipy_time / (steps * value_jac_s)))
     print(f"  fitting {n}x{n}: jax {jax_time:.2f} s ({jax_first:.2f} s with compile, {steps} steps), scipy FD "
           f"{scipy_time:.2f} s ({res.nfev} fev): x{out['speedup']:.1f}; max rel param err jax {err_jax.max():.2e} "
-          f"scipy {err_sp.max():.2e}", flush=True)
+          f"scipy {err_sp.max():.2e}; floor {steps} x value+Jacobian {value_jac_s * 1e3:.1f} ms "
+          f"(forward {forward_s * 1e3:.1f} ms): x{out['floor']['speedup_at_floor']:.1f}", flush=True)
     return out

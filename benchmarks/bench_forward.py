@@ -21,6 +21,13 @@ from atmos_jax import reference_model, render_directions, render_skyview
 
 from . import hemisphere_dirs, timed
 
+
+@functools.partial(jax.jit, static_argnames=("model", "n_zenith", "n_azimuth", "table_nodes"))
+def _build_table(sun_dir, params, model, n_zenith, n_azimuth, table_nodes):
+    """``atmos_jax.build_skyview`` alone, jitted as ``render_skyview`` is (its arrays)."""
+    table = aj.build_skyview(sun_dir, params, model, n_zenith=n_zenith, n_azimuth=n_azimuth, table_nodes=table_nodes)
+    return table.a_r, table.a_m
+
 SUN_ZENITHS = (50.0, 85.0)
 SUN_AZIMUTH = 135.0
 CHUNK = 16384
@@ -128,9 +135,11 @@ def run(quick: bool = False) -> dict:
         s = jnp.asarray(aj.sun_direction(50.0, SUN_AZIMUTH), jnp.float32)
         pp = p.astype(jnp.float32)
         first, med, ts = timed(lambda: render_skyview(v, s, pp, model, nz, na, tn), repeats=9)
+        # the build alone (the rest of a frame is the per-pixel lookup)
+        _, build, _ = timed(lambda: _build_table(s, pp, model, nz, na, tn), repeats=9)
         row = dict(label=f"sky-view table {nz}x{na}", geometry="spherical", nodes=tn, spectral="rgb", n_bands=3,
                    dtype="float32", density="exponential", frame_ms=med * 1e3, compile_s=first - med,
-                   times_ms=[t * 1e3 for t in ts])
+                   times_ms=[t * 1e3 for t in ts], build_ms=build * 1e3)
         for sz in SUN_ZENITHS:
             d, sun, masks, ref = reference(sz, "rgb", 16, n_grid, *ref_nodes)
             val = np.asarray(render_skyview(jnp.asarray(d, jnp.float32), jnp.asarray(sun, jnp.float32), pp, model,
@@ -138,8 +147,8 @@ def run(quick: bool = False) -> dict:
             for k, e in errors(val, ref, masks).items():
                 row[f"sz{int(sz)}_{k}"] = e
         rows.append(row)
-        print(f"  forward {row['label']:22s}: {row['frame_ms']:8.1f} ms  max err {row['sz50_dome_max']:.2e} / "
-              f"{row['sz85_dome_max']:.2e}", flush=True)
+        print(f"  forward {row['label']:22s}: {row['frame_ms']:8.1f} ms (build {row['build_ms']:.1f} ms)  max err "
+              f"{row['sz50_dome_max']:.2e} / {row['sz85_dome_max']:.2e}", flush=True)
     # rows sharing a view zenith (the frame is zenith x azimuth): 3 Chebyshev points in q per row
     from .bench_floor import row_grid
 

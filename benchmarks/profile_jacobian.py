@@ -8,8 +8,10 @@ compilation (median of 5): the forward model in one block and in 2048-pixel
 chunks, one JVP, ``jax.jacfwd`` (3 columns) in one block and chunked,
 ``jax.jacfwd`` with the view-node placement held fixed under differentiation
 (``Model(differentiate_nodes=False)``: it shows how much of the Jacobian's
-cost is the tangent of the node placement), and an optimistix Levenberg-Marquardt solve
-(steps and seconds per step).
+cost is the tangent of the node placement), and two Levenberg-Marquardt solves from the package's
+default start (steps and seconds per step): optimistix's on the plain residual, and
+``fitting.LevenbergMarquardt`` on the residual through ``fitting.dense_jacobian`` (as the
+package's fits and ``bench_fitting`` solve it: one value + Jacobian pass per step).
 """
 
 from __future__ import annotations
@@ -42,12 +44,14 @@ def main(argv=None) -> int:
     import atmos_jax as aj
 
     from . import hemisphere_dirs
-    from .bench_fitting import MODEL, params_from_theta, residual
+    import fitting
+
+    from .bench_fitting import MODEL, SOLVER_RESIDUAL, START, params_from_theta, residual
 
     sun = jnp.asarray(aj.sun_direction(50.0, 135.0))
     views = hemisphere_dirs(a.n)
     views = jnp.asarray(views[views @ np.asarray(sun) < np.cos(np.deg2rad(5.0))])
-    theta = jnp.asarray([1.2, 3.9, 0.7])
+    theta = jnp.asarray([np.log(0.2), 3.9, 0.7])  # (log AOD(550), v, g)
     base = aj.Params()
 
     def block(t):
@@ -78,21 +82,21 @@ def main(argv=None) -> int:
     clean = np.asarray(aj.sky_radiance(views, sun, truth, MODEL))
     data = clean * (1.0 + 0.01 * np.random.default_rng(1).standard_normal(clean.shape))
     args = (views, sun, jnp.asarray(data), jnp.asarray(0.01 * clean), base)
-    theta0 = jnp.asarray([float(aj.concentration_from_turbidity(2.7)) * 1e16, 3.9, 0.7])
-    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+    theta0 = jnp.asarray([np.log(START[0]), START[1], START[2]])
+    jac = rows["jacfwd (3), chunks, node clustering detached"]  # the residual's model has its nodes frozen
+    for label, fn, solver in (
+            ("optimistix LM, plain residual", residual, optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)),
+            ("fitting.LevenbergMarquardt, fitting.dense_jacobian", SOLVER_RESIDUAL,
+             fitting.LevenbergMarquardt(rtol=1e-8, atol=1e-8))):
+        @jax.jit
+        def fit(t0, args, fn=fn, solver=solver):
+            sol = optx.least_squares(fn, solver, t0, args=args, max_steps=200, throw=False)
+            return sol.value, sol.stats["num_steps"]
 
-    @jax.jit
-    def fit(t0, args):
-        sol = optx.least_squares(residual, solver, t0, args=args, max_steps=200, throw=False)
-        return sol.value, sol.stats["num_steps"]
-
-    jax.block_until_ready(fit(theta0, args))
-    t0 = time.perf_counter()
-    value, steps = jax.block_until_ready(fit(theta0, args))
-    dt = time.perf_counter() - t0
-    jac = rows["jacfwd (3), chunks"]
-    print(f"  optimistix LM: {int(steps)} steps in {dt:.2f} s = {dt / int(steps) * 1e3:.0f} ms per step "
-          f"({dt / int(steps) / jac:.1f} chunked Jacobians per step)")
+        dt = _median_time(lambda fit=fit: fit(theta0, args))
+        steps = int(fit(theta0, args)[1])
+        print(f"  {label}: {steps} steps in {dt:.3f} s = {dt / steps * 1e3:.0f} ms per step "
+              f"({dt / steps / jac:.1f} frozen-node chunked Jacobians per step)")
     return 0
 
 

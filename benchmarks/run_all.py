@@ -129,6 +129,11 @@ def markdown(res: dict, meta: dict) -> str:
               f"| scipy least_squares LM, 2-point FD, NumPy model | {ft['scipy']['time_s']:.2f} | "
               f"{ft['scipy']['nfev']} fev | {max(ft['scipy']['rel_error']):.2e} |",
               "", f"Speed-up x{ft['speedup']:.1f} (x{ft['speedup_with_compile']:.1f} counting the compile)."]
+        if "floor" in ft:
+            fl = ft["floor"]
+            L += ["", f"The solve's floor at this start: {ft['jax']['steps']} steps, each one value + Jacobian pass of the "
+                  f"residual ({fl['value_and_jacobian_ms']:.1f} ms; the forward alone {fl['forward_ms']:.1f} ms): "
+                  f"{fl['steps_times_value_and_jacobian_ms']:.0f} ms, x{fl['speedup_at_floor']:.1f} scipy's time."]
     mc = res.get("mcmc")
     if mc:
         e = mc["evals_per_s"]

@@ -37,14 +37,22 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
                         f"{best['frame_ms']:.1f} ms ({best['geometry']}, {best['nodes']} nodes; max err "
                         f"{max(best['sz50_dome_max'], best['sz85_dome_max']):.2%})",
                         _status(best["frame_ms"] <= FRAME_MAX_MS), "sun zenith 50 and 85 deg, whole dome"))
-        tabs = [r for r in rows if "table" in r["label"] or "rows" in r["label"]]
+        # the target is any camera's (fisheye, pinhole, panorama): the sky-view table; render_rows serves only
+        # grids whose rows share a view zenith (panoramas) and is reported beside it
+        tabs = [r for r in rows if "table" in r["label"]]
         tab_ok = [r for r in tabs if max(r["sz50_dome_max"], r["sz85_dome_max"]) <= 0.01]
         tb = min(tab_ok or tabs, key=lambda r: r["frame_ms"]) if tabs else None
+        by_rows = next((r for r in rows if "rows" in r["label"]), None)
         if tb:
             err = max(tb["sz50_dome_max"], tb["sz85_dome_max"])
-            out.append((f"<= {TABLE_MAX_MS:g} ms with a sky-view table or per-row fit (build + lookup, error counted)",
+            note = "any camera; table rebuilt every frame" + (
+                f" (its build {tb['build_ms']:.1f} ms, the rest the per-pixel lookup)" if "build_ms" in tb else "")
+            if by_rows:
+                note += (f"; grids whose rows share a view zenith (panoramas): render_rows {by_rows['frame_ms']:.1f} ms, "
+                         f"max err {max(by_rows['sz50_dome_max'], by_rows['sz85_dome_max']):.2%}")
+            out.append((f"<= {TABLE_MAX_MS:g} ms with a sky-view table (build + lookup, error counted)",
                         f"{tb['frame_ms']:.1f} ms ({tb['label']}; max err {err:.2%})",
-                        _status(tb["frame_ms"] <= TABLE_MAX_MS and err <= 0.01), "table rebuilt every frame"))
+                        _status(tb["frame_ms"] <= TABLE_MAX_MS and err <= 0.01), note))
         comp = max(r["compile_s"] for r in rows if r["nodes"] <= 16)
         setup = max((r.get("colour_setup_s", 0.0) for r in rows), default=0.0)
         out.append(("compile <= 5 s", f"{comp:.1f} s (worst config with <= 16 nodes)",
@@ -67,7 +75,10 @@ def targets(res: dict) -> list[tuple[str, str, str, str]]:
         out.append((f"fit 128x128 >= {FIT_MIN_SPEEDUP:g}x faster than scipy FD at equal or better error",
                     f"x{ft['speedup']:.1f} (x{ft['speedup_with_compile']:.1f} incl. compile); param err "
                     f"{max(ft['jax']['rel_error']):.1e} vs {max(ft['scipy']['rel_error']):.1e}",
-                    _status(ft["speedup"] >= FIT_MIN_SPEEDUP and eq), f"{ft['pixels']} pixels"))
+                    _status(ft["speedup"] >= FIT_MIN_SPEEDUP and eq), f"{ft['pixels']} pixels" + (
+                        f"; the solve's floor, {ft['jax']['steps']} steps x one value + Jacobian pass "
+                        f"({ft['floor']['value_and_jacobian_ms']:.1f} ms; forward {ft['floor']['forward_ms']:.1f} "
+                        f"ms): x{ft['floor']['speedup_at_floor']:.1f}" if "floor" in ft else "")))
     mc = res.get("mcmc")
     if mc:
         r = max(mc["evals_per_s"].values())
