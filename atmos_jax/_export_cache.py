@@ -151,8 +151,18 @@ def _load_or_export(fn, dynamic, static, key: str, folder: pathlib.Path, compile
     single = len(exported.out_avals) == 1
     # compiled ahead of time for these shapes: a jit of ``exported.call`` would compile again when the
     # inputs' placement differs (an exported program's outputs are committed to a device, fresh arrays are not)
-    call = jax.jit(exported.call, compiler_options=compiler_options).lower(*specs).compile()
+    call = jax.jit(_named(exported.call, fn), compiler_options=compiler_options).lower(*specs).compile()
     return call, single
+
+
+def _named(call, fn):
+    """``call`` under ``fn``'s name: JAX's compile logs and events (``JAX_LOG_COMPILES``, ``jax.monitoring``'s
+    ``fun_name``) then say which program compiled, not ``call``."""
+    def program(*leaves):
+        return call(*leaves)
+
+    program.__name__ = program.__qualname__ = getattr(fn, "__name__", "program")
+    return program
 
 
 def _jitted_in_memory(fn, dynamic, static, compiler_options):
@@ -165,7 +175,7 @@ def _jitted_in_memory(fn, dynamic, static, compiler_options):
         returned["single"] = not isinstance(out, tuple)
         return tuple(out) if isinstance(out, tuple) else (out,)
 
-    jitted = jax.jit(flat, compiler_options=compiler_options)
+    jitted = jax.jit(_named(flat, fn), compiler_options=compiler_options)
 
     def call(*leaves):
         out = jitted(*leaves)

@@ -61,11 +61,18 @@ _ONCE = """
 import collections, json, sys
 from jax._src import monitoring
 events = collections.defaultdict(float)
-monitoring.register_event_duration_secs_listener(lambda e, d, **kw: events.__setitem__(e, events[e] + d))
+programs = collections.defaultdict(lambda: [0, 0.0])  # per program name (the event's fun_name): compiles, s
+def listen(e, d, **kw):
+    events[e] += d
+    if e == "/jax/core/compile/backend_compile_duration":
+        programs[kw.get("fun_name", "?")][0] += 1
+        programs[kw.get("fun_name", "?")][1] += d
+monitoring.register_event_duration_secs_listener(listen)
 from fitting.cli import main
 rc = main(["image", *sys.argv[1:]])
 assert rc in (0, None), rc
 print("EVENTS", json.dumps(events))
+print("PROGRAMS", json.dumps(programs))
 """
 
 
@@ -77,7 +84,8 @@ def run_fit(photo, scene, out, extra, cache) -> dict:
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         raise RuntimeError(done.stderr[-2000:])
-    events = json.loads(done.stdout.split("EVENTS", 1)[1])
+    events = json.loads(done.stdout.split("EVENTS", 1)[1].split("PROGRAMS", 1)[0])
+    programs = json.loads(done.stdout.split("PROGRAMS", 1)[1])
     loaded = events.get("/jax/compilation_cache/cache_retrieval_time_sec", 0.0)
     r = json.loads((out / "result.json").read_text())
     return {"process_s": wall, "fit_s": r["wall_time_s"], "steps": r["n_steps"], "status": r["status"],
@@ -85,7 +93,7 @@ def run_fit(photo, scene, out, extra, cache) -> dict:
             "multiple_scattering": r["model"]["multiple_scattering"], "nodes": r["model"]["nodes"],
             # XLA compiles (the backend event, less the executables read back from the cache inside it)
             "compile_s": events.get("/jax/core/compile/backend_compile_duration", 0.0) - loaded,
-            "cache_load_s": loaded,
+            "cache_load_s": loaded, "programs_compile_s": programs,
             "trace_lower_s": events.get("/jax/core/compile/jaxpr_trace_duration", 0.0)
             + events.get("/jax/core/compile/jaxpr_to_mlir_module_duration", 0.0)}
 
@@ -113,6 +121,17 @@ def run_twice_in_one_process(photo, scene, out, extra, cache) -> dict:
     first, second = json.loads(done.stdout.split("TIMES", 1)[1])
     r = json.loads((out / "b" / "result.json").read_text())
     return {"call_1_s": first, "call_2_s": second, "fit_2_s": r["wall_time_s"]}
+
+
+def _by_program(programs: dict, floor_s: float = 0.1) -> list:
+    """[(name, compiles, seconds)], the largest first: programs whose compiles take ``floor_s`` or more each on
+    average by name, the rest (small programs, operations run one by one outside any program) summed in one row."""
+    big = [(k, n, sec) for k, (n, sec) in programs.items() if sec >= floor_s * n]
+    small = [(n, sec) for k, (n, sec) in programs.items() if sec < floor_s * n]
+    rows = sorted(big, key=lambda r: -r[2])
+    if small:
+        rows.append((f"the rest (under {floor_s:g} s each)", sum(n for n, _ in small), sum(sec for _, sec in small)))
+    return rows
 
 
 def main(argv=None) -> int:
@@ -154,6 +173,13 @@ def main(argv=None) -> int:
         first, second = (r["process_s"] for r in rows if r["config"] == label)
         lines.append(f"| {label} | {w['call_2_s']:.1f} | {w['fit_2_s']:.1f} | {first - w['call_2_s']:.1f} | "
                      f"{second - w['call_2_s']:.1f} |")
+    lines += ["", "Where a first process's XLA compile goes (backend-compile events by program name: the package's "
+              "kept programs, `atmos_jax.persistent_call`, under their functions' names; a name compiled more than "
+              "once is one program per model or shape, e.g. the model choice's candidates):", "",
+              "| config | program | compiles | XLA compile s |", "|---|---|---|---|"]
+    for r in rows:
+        if r["run"].startswith("first"):
+            lines += [f"| {r['config']} | {name} | {n} | {sec:.1f} |" for name, n, sec in _by_program(r["programs_compile_s"])]
     if len(warm) == 2:
         ratio = warm["defaults"]["call_2_s"] / warm["single scattering"]["call_2_s"]
         lines += ["", f"Defaults / single scattering, warm call: {ratio:.2f}x."]
