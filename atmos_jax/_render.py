@@ -10,9 +10,16 @@ A chunk with no pixel above the horizon (and, for cameras, inside the image)
 is not computed (``lax.cond``; the model gives 0 there): an equirectangular
 panorama pays for its sky half only.
 
-Both functions are jitted (``equinox.filter_jit``): one compile per camera
-model and image shape, model configuration and chunk size. They are
-differentiable with respect to ``params`` (and the camera's and sun's float
+With the package's model, :func:`render` cuts the image into blocks of a power
+of two of pixels (``_block_pixels``) and keeps two programs across processes
+(``persistent_call``): the block's directions, one small program per camera
+shape, and the block's radiance, one per model configuration and block size,
+whatever the camera. A new image size then compiles only the small one (the
+radiance program of a 256 x 256 photo serves every image of 32,769-65,536
+pixels). Under a transformation (``jax.grad``, ``vmap``, an outer ``jit``), and
+with a ``radiance_fn``, it is one ``equinox.filter_jit`` program per camera
+shape, model and chunk size, as :func:`render_directions` is. Both functions
+are differentiable with respect to ``params`` (and the camera's and sun's float
 parameters).
 
 Example:
@@ -154,14 +161,78 @@ def render(
         (16, 32, 3)
     """
     sun_dir = jnp.asarray(sun_dir)
-    if radiance_fn is None:  # the package's model: kept across processes when a compilation cache is set
-        return persistent_call(_render_sky, camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid))
-    return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
+    if chunk_pixels < 1:
+        raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
+    if radiance_fn is not None:
+        return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((camera, sun_dir, params))):
+        # under a transformation (grad, vmap, an outer jit): one traced program, differentiable throughout
+        return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), sky_radiance, True)
+    return _render_blocks(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid))
 
 
-def _render_sky(camera, sun_dir, params, model, chunk_pixels, mask_invalid):
-    """:func:`render` with the package's ``sky_radiance`` (dark chunks skipped)."""
-    return _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, sky_radiance, True)
+#: A render's pixels go through the model in blocks of a power of two of pixels, at least this many ...
+_MIN_BLOCK_PIXELS = 1024
+#: ... and at most this many: the block's program is shaped by the block alone, not by the image, so every image
+#: whose pixel count rounds up to the same power of two (and every larger one, in blocks of this size) shares it.
+_MAX_BLOCK_PIXELS = 1 << 20
+
+
+def _block_pixels(n_pixels: int) -> int:
+    """The pixels per block :func:`render` gives an image of ``n_pixels``: the power of two at or above it,
+    within [``_MIN_BLOCK_PIXELS``, ``_MAX_BLOCK_PIXELS``] (a block at most twice the image, and so at most
+    twice its work)."""
+    size = 1 << max(int(n_pixels) - 1, 0).bit_length()
+    return int(min(max(size, _MIN_BLOCK_PIXELS), _MAX_BLOCK_PIXELS))
+
+
+def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_invalid: bool):
+    """:func:`render` with the package's ``sky_radiance`` on concrete inputs: the image in blocks of
+    ``_block_pixels`` pixels, each through two programs kept across processes (``persistent_call``):
+    the block's directions and which pixels are seen (one small program per camera shape), and their
+    radiance (one program per model and block size, whatever the camera: the costly compile, shared by
+    every image size in the block's range; the multiple-scattering field is solved once per block)."""
+    width, height = int(camera.width), int(camera.height)
+    n = width * height
+    dtype = jnp.result_type(camera.dtype, sun_dir)
+    sun = jnp.asarray(sun_dir, dtype)
+    block = _block_pixels(n)
+    chunk = min(chunk_pixels, block)
+    parts = []
+    for start in range(0, max(n, 1), block):
+        dirs, seen = persistent_call(_block_directions, camera, jnp.asarray(start, jnp.int32), n, block,
+                                     bool(mask_invalid), jnp.dtype(dtype).name)
+        parts.append(persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk))
+    flat = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
+    return flat[:n].reshape((height, width) + flat.shape[1:])
+
+
+def _block_directions(camera, start, n_pixels: int, block: int, mask_invalid: bool, dtype_name: str):
+    """(block, 3) view directions of the pixels ``start ...`` of ``camera`` (row-major; past the image's
+    ``n_pixels``, its last pixel again) and (block,) which of them are seen: in the image and, with
+    ``mask_invalid``, valid for the camera."""
+    dtype = jnp.dtype(dtype_name)
+    flat = start + jnp.arange(block, dtype=start.dtype)
+    index = jnp.minimum(flat, max(n_pixels - 1, 0))
+    rows = (index // camera.width).astype(dtype) + 0.5
+    cols = (index % camera.width).astype(dtype) + 0.5
+    seen = flat < n_pixels
+    if mask_invalid:
+        seen = seen & camera.pixel_valid(cols, rows)
+    return camera.pixel_directions(cols, rows).astype(dtype), seen
+
+
+def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
+    """``sky_radiance`` at a block's ``view_dirs`` (0 where not ``seen``), in chunks of ``chunk_pixels``
+    (``lax.map``; a chunk with no seen pixel above the horizon skipped); the multiple-scattering field
+    solved once for the block."""
+    radiance_fn = _with_one_field(sky_radiance, sun_dir, params, model, True)
+
+    def chunk_fn(index):
+        return _radiance_unless_dark(radiance_fn, view_dirs[index], sun_dir, params, model, seen[index], True)
+
+    out = _map_chunks(chunk_fn, view_dirs.shape[0], chunk_pixels)
+    return jnp.where(seen[:, None], out, jnp.zeros_like(out))
 
 
 @eqx.filter_jit

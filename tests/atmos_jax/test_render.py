@@ -83,6 +83,11 @@ def test_large_panorama_renders_in_float32():
     assert bool(jnp.all(image >= 0))
     assert bool(jnp.all(jnp.isfinite(image)))
     assert float(image[-1].max()) == 0.0 and float(image[0].min()) > 0.0   # below / above the horizon
+    # 8 blocks of 2^20 pixels (256 rows each): the rows either side of a block boundary as the model gives them
+    rows, cols = jnp.meshgrid(jnp.arange(255, 258, dtype=jnp.float32) + 0.5, jnp.arange(4096, dtype=jnp.float32) + 0.5,
+                              indexing="ij")
+    direct = render_directions(cam.pixel_directions(cols, rows), SUN.astype(jnp.float32), params, model)
+    np.testing.assert_allclose(np.asarray(image[255:258]), np.asarray(direct), rtol=1e-5, atol=1e-7)
 
 
 def test_bad_arguments():
@@ -192,3 +197,39 @@ def _equations(jaxpr):
                 elif hasattr(sub, "eqns"):
                     out += _equations(sub)
     return out
+
+
+def test_render_in_blocks_equals_the_traced_program():
+    """Concrete inputs go through the block programs; under jit the same render is one traced program."""
+    from atmos_jax import Model, Params, sun_direction
+
+    sun = sun_direction(55.0, 200.0)
+    p = Params.from_turbidity(2.5, ground_albedo=0.2)
+    small_ms = Model(geometry="plane-parallel", nodes=2, multiple_scattering="sos:2,4,2,4")  # as the test above
+    for cam, mask, model in ((FisheyeEquidistantCamera(37, 29, 18.0, 14.0, 14.0), True, small_ms),
+                             (PinholeCamera(23, 17, 70.0, yaw_deg=30.0, pitch_deg=35.0), False, Model(nodes=3))):
+        blocks = np.asarray(render(cam, sun, p, model, chunk_pixels=300, mask_invalid=mask))
+        traced = np.asarray(jax.jit(lambda q, cam=cam, mask=mask, model=model: render(
+            cam, sun, q, model, chunk_pixels=300, mask_invalid=mask))(p))
+        assert blocks.shape == (cam.height, cam.width, 3) and (blocks >= 0).all() and blocks.max() > 0
+        np.testing.assert_allclose(blocks, traced, rtol=1e-12, atol=1e-15)
+        if mask:
+            assert (blocks[~np.asarray(cam.valid_mask())] == 0).all()
+
+
+def test_image_sizes_in_one_block_range_share_the_radiance_program(caplog):
+    """Two image sizes that round up to the same block (400 and 720 pixels: 1024) compile the costly radiance
+    program once, and only the small directions program per camera shape."""
+    import logging
+
+    from atmos_jax import Model, Params, sun_direction
+
+    model = Model(geometry="plane-parallel", nodes=3, n_bands=5)  # a configuration no other test renders
+    sun, p = sun_direction(40.0, 100.0), Params()
+    with caplog.at_level(logging.WARNING, logger="jax"), jax.log_compiles():
+        small = render(FisheyeEquidistantCamera(20, 20, 10.0, 10.0, 10.0), sun, p, model)
+        other = render(FisheyeEquidistantCamera(30, 24, 15.0, 12.0, 12.0), sun, p, model)
+    compiled = [r.getMessage() for r in caplog.records if "Finished XLA compilation" in r.getMessage()]
+    assert sum("_block_radiance" in m for m in compiled) == 1, compiled
+    assert sum("_block_directions" in m for m in compiled) == 2, compiled
+    assert small.shape == (20, 20, model.n_channels) and other.shape == (24, 30, model.n_channels)
