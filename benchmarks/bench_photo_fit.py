@@ -7,7 +7,8 @@ first run pays the compiles (the persistent compilation cache is cleared before 
 finds them in the cache (what a second process on a same-shaped scene costs: with the persistent
 program cache of ``atmos_jax.persistent_call`` it neither traces nor compiles). Reported per run:
 the process wall time, the fit's own ``wall_time_s`` (solve + diagnostics), the steps, and the
-fitted AOD(550) and v. Then the same command twice in ONE process: the second call is the fit after
+fitted AOD(550) and v. With the defaults' cache, a third process fits ANOTHER photo (200 x 180,
+another sun and sky): what a new image size costs once the programs of a first one are kept. Then the same command twice in ONE process: the second call is the fit after
 compile (model choice, both solves, diagnostics, outputs), and a process's wall time minus that call
 is what the process pays for starting, importing, tracing and compiling (or reading the caches).
 
@@ -34,7 +35,16 @@ SCENE = {"sun": {"zenith_deg": 50.0, "azimuth_deg": 135.0},
 AOD550, V, EXPOSURE, REL_NOISE, SEED = 0.15, 3.3, 25.0, 0.02, 7
 
 
-def make_photo(folder: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+#: a second photo for the cache's reuse across image sizes: another camera size, sun and sky
+OTHER_SCENE = {"sun": {"zenith_deg": 38.0, "azimuth_deg": 210.0},
+               "camera": {"model": "fisheye-equidistant", "width": 200, "height": 180, "cx": 100.0, "cy": 90.0,
+                          "radius_px": 88.0},
+               "color": {"space": "linear-srgb"}}
+OTHER_AOD550, OTHER_V = 0.22, 3.6
+
+
+def make_photo(folder: pathlib.Path, scene: dict = SCENE, aod550: float = AOD550,
+               v: float = V) -> tuple[pathlib.Path, pathlib.Path]:
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -44,16 +54,16 @@ def make_photo(folder: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
     import fitting
 
     folder.mkdir(parents=True, exist_ok=True)
-    c = AOD550 / float(fitting.aod_per_unit_c(V, aj.Params().K))
+    c = aod550 / float(fitting.aod_per_unit_c(v, aj.Params().K))
     model = aj.Model(nodes=8, multiple_scattering="sos", spectral="linear-srgb", solar="astm-g173")
-    cam = aj.camera_from_dict(SCENE["camera"])
-    sun = aj.sun_direction(SCENE["sun"]["zenith_deg"], SCENE["sun"]["azimuth_deg"])
-    clean = np.asarray(aj.render(cam, sun, aj.Params(c=c, v=V), model)) * EXPOSURE
+    cam = aj.camera_from_dict(scene["camera"])
+    sun = aj.sun_direction(scene["sun"]["zenith_deg"], scene["sun"]["azimuth_deg"])
+    clean = np.asarray(aj.render(cam, sun, aj.Params(c=c, v=v), model)) * EXPOSURE
     noisy = clean * (1.0 + REL_NOISE * np.random.default_rng(SEED).standard_normal(clean.shape))
-    photo, scene = folder / "sky.exr", folder / "scene.json"
+    photo, scene_file = folder / "sky.exr", folder / "scene.json"
     aj.write_exr(photo, noisy, overwrite=True)
-    scene.write_text(json.dumps(SCENE, indent=2) + "\n")
-    return photo, scene
+    scene_file.write_text(json.dumps(scene, indent=2) + "\n")
+    return photo, scene_file
 
 
 #: one `atmos-fit image` in a process that adds up JAX's own compile events (jax.monitoring)
@@ -141,6 +151,7 @@ def main(argv=None) -> int:
     out = pathlib.Path(a.out)
     photo, scene = make_photo(out)
     rows, warm = [], {}
+    other_photo, other_scene = make_photo(out / "other", OTHER_SCENE, OTHER_AOD550, OTHER_V)
     for label, extra in (("defaults", []), ("single scattering", ["--multiple-scattering", "none"])):
         cache = out / f"cache-{label.replace(' ', '-')}"
         shutil.rmtree(cache, ignore_errors=True)
@@ -148,10 +159,15 @@ def main(argv=None) -> int:
             rec = run_fit(photo, scene, out / "fit", extra, cache)
             rows.append({"config": label, "run": attempt, **rec})
             print(rows[-1], flush=True)
+        if label == "defaults":  # another photo, another size, the same cache
+            rec = run_fit(other_photo, other_scene, out / "fit-other", extra, cache)
+            rows.append({"config": label, "run": "another photo, 200 x 180 (the same cache)", **rec})
+            print(rows[-1], flush=True)
         warm[label] = run_twice_in_one_process(photo, scene, out / "twice", extra, cache)
         print(label, warm[label], flush=True)
     lines = ["# 256 x 256 photo fit: wall time (`python -m benchmarks.bench_photo_fit`)", "",
-             f"Truth AOD(550) {AOD550}, v {V}; {time.strftime('%Y-%m-%d %H:%M')}, machine: "
+             f"Truth AOD(550) {AOD550}, v {V} (the other photo: {OTHER_AOD550}, {OTHER_V}, sun zenith "
+             f"{OTHER_SCENE['sun']['zenith_deg']:g} deg); {time.strftime('%Y-%m-%d %H:%M')}, machine: "
              f"{os.cpu_count()}-core CPU, load average {os.getloadavg()[0]:.1f} at the end.", "",
              "XLA compile s: JAX's backend-compile events (jax.monitoring) less the time spent reading "
              "executables back from the persistent cache, which the next column gives.", "",
@@ -170,7 +186,7 @@ def main(argv=None) -> int:
               "| config | warm call s | warm fit s | first process: beyond the warm call s | "
               "second process: beyond the warm call s |", "|---|---|---|---|---|"]
     for label, w in warm.items():
-        first, second = (r["process_s"] for r in rows if r["config"] == label)
+        first, second = (r["process_s"] for r in rows if r["config"] == label and "another" not in r["run"])
         lines.append(f"| {label} | {w['call_2_s']:.1f} | {w['fit_2_s']:.1f} | {first - w['call_2_s']:.1f} | "
                      f"{second - w['call_2_s']:.1f} |")
     lines += ["", "Where a first process's XLA compile goes (backend-compile events by program name: the package's "
