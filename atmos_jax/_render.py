@@ -202,9 +202,10 @@ def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_inval
     for start in range(0, max(n, 1), block):
         dirs, seen = persistent_call(_block_directions, camera, jnp.asarray(start, jnp.int32), n, block,
                                      bool(mask_invalid), jnp.dtype(dtype).name)
-        parts.append(persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk))
+        part = persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk)
+        parts.append(part if start + block <= n else part[: n - start])  # only the last block is cut
     flat = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
-    return flat[:n].reshape((height, width) + flat.shape[1:])
+    return flat.reshape((height, width) + flat.shape[1:])
 
 
 def _block_directions(camera, start, n_pixels: int, block: int, mask_invalid: bool, dtype_name: str):
