@@ -96,6 +96,7 @@ def _flat_program(fn, static, treedef):
         out = fn(*eqx.combine(dynamic, static))
         return tuple(out) if isinstance(out, tuple) else (out,)
 
+    flat.__name__ = flat.__qualname__ = getattr(fn, "__name__", "flat")  # named in JAX's trace events and logs
     return flat
 
 
