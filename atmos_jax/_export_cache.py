@@ -46,7 +46,7 @@ import tempfile
 import equinox as eqx
 import jax
 
-__all__ = ["persistent_call", "export_cache_dir", "forget_loaded_programs", "source_fingerprint"]
+__all__ = ["persistent_call", "export_cache_dir", "forget_loaded_programs", "source_fingerprint", "is_traced"]
 
 _LOADED: dict = {}  # key -> the jitted call of the deserialized program (one per process)
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
@@ -96,8 +96,7 @@ def _flat_program(fn, static, treedef):
         out = fn(*eqx.combine(dynamic, static))
         return tuple(out) if isinstance(out, tuple) else (out,)
 
-    flat.__name__ = flat.__qualname__ = getattr(fn, "__name__", "flat")  # named in JAX's trace events and logs
-    return flat
+    return _named(flat, fn)
 
 
 def _write_atomic(path: pathlib.Path, data: bytes) -> None:
@@ -185,6 +184,12 @@ def _jitted_in_memory(fn, dynamic, static, compiler_options):
     return call, None  # None: the call returns fn's own structure
 
 
+def is_traced(tree) -> bool:
+    """Whether a leaf of ``tree`` is a tracer: the caller runs under a transformation (``jax.grad``, ``vmap``,
+    an outer ``jit``), where programs kept for concrete inputs do not apply."""
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+
+
 def persistent_call(fn, *args, compiler_options: dict | None = None):
     """``fn(*args)`` compiled once per (code, static arguments, shapes) and kept across processes.
 
@@ -208,7 +213,7 @@ def persistent_call(fn, *args, compiler_options: dict | None = None):
     if folder is None and compiler_options is None:
         return _filter_jitted(fn)(*args)
     dynamic, static = eqx.partition(args, eqx.is_array)
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(dynamic)):
+    if is_traced(dynamic):
         # inside a transformation (grad, vmap, an outer jit): the caller's own trace compiles it all;
         # the programs kept on disk are compiled ahead of time for concrete inputs
         return _filter_jitted(fn)(*args)

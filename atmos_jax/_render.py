@@ -39,7 +39,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._constants import HORIZON_TOLERANCE
-from ._export_cache import persistent_call
+from ._export_cache import is_traced, persistent_call
 from ._numerics import float_array
 from ._sky import multiple_scattering_at, sky_radiance, solve_multiple_scattering
 
@@ -104,6 +104,24 @@ def _with_one_field(radiance_fn, sun_dir, params, model, package_model: bool):
     return radiance
 
 
+def _pixel_rays(camera, flat_index, dtype, mask_invalid: bool):
+    """View directions of the row-major pixels ``flat_index`` of ``camera`` (their centres, in ``dtype``) and
+    which are valid for the camera (all with ``mask_invalid`` off)."""
+    rows = (flat_index // camera.width).astype(dtype) + 0.5
+    cols = (flat_index % camera.width).astype(dtype) + 0.5
+    valid = camera.pixel_valid(cols, rows) if mask_invalid else jnp.ones(flat_index.shape, bool)
+    return camera.pixel_directions(cols, rows), valid
+
+
+def _chunked_radiance(flat_dirs, seen, sun_dir, params, model, chunk_pixels, radiance_fn, skip_dark):
+    """(P, C) ``radiance_fn`` at the (P, 3) ``flat_dirs`` in chunks of ``chunk_pixels`` (``_map_chunks``), a
+    chunk with no ``seen`` pixel above the horizon skipped when ``skip_dark`` (``_radiance_unless_dark``)."""
+    def chunk_fn(index):
+        return _radiance_unless_dark(radiance_fn, flat_dirs[index], sun_dir, params, model, seen[index], skip_dark)
+
+    return _map_chunks(chunk_fn, flat_dirs.shape[0], chunk_pixels)
+
+
 @eqx.filter_jit
 def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radiance_fn, skip_dark):
     width, height = camera.width, camera.height
@@ -111,10 +129,7 @@ def _render_jit(camera, sun_dir, params, model, chunk_pixels, mask_invalid, radi
     radiance_fn = _with_one_field(radiance_fn, jnp.asarray(sun_dir, dtype), params, model, skip_dark)
 
     def render_chunk(flat_index):
-        rows = (flat_index // width).astype(dtype) + 0.5
-        cols = (flat_index % width).astype(dtype) + 0.5
-        view_dirs = camera.pixel_directions(cols, rows)
-        valid = camera.pixel_valid(cols, rows) if mask_invalid else jnp.ones(flat_index.shape, bool)
+        view_dirs, valid = _pixel_rays(camera, flat_index, dtype, mask_invalid)
         radiance = _radiance_unless_dark(radiance_fn, view_dirs, sun_dir, params, model, valid, skip_dark)
         if mask_invalid:
             radiance = jnp.where(valid[:, None], radiance, jnp.zeros_like(radiance))
@@ -165,7 +180,7 @@ def render(
         raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
     if radiance_fn is not None:
         return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((camera, sun_dir, params))):
+    if is_traced((camera, sun_dir, params)):
         # under a transformation (grad, vmap, an outer jit): one traced program, differentiable throughout
         return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), sky_radiance, True)
     return _render_blocks(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid))
@@ -214,13 +229,8 @@ def _block_directions(camera, start, n_pixels: int, block: int, mask_invalid: bo
     ``mask_invalid``, valid for the camera."""
     dtype = jnp.dtype(dtype_name)
     flat = start + jnp.arange(block, dtype=start.dtype)
-    index = jnp.minimum(flat, max(n_pixels - 1, 0))
-    rows = (index // camera.width).astype(dtype) + 0.5
-    cols = (index % camera.width).astype(dtype) + 0.5
-    seen = flat < n_pixels
-    if mask_invalid:
-        seen = seen & camera.pixel_valid(cols, rows)
-    return camera.pixel_directions(cols, rows).astype(dtype), seen
+    view_dirs, valid = _pixel_rays(camera, jnp.minimum(flat, max(n_pixels - 1, 0)), dtype, mask_invalid)
+    return view_dirs.astype(dtype), valid & (flat < n_pixels)
 
 
 def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
@@ -228,11 +238,7 @@ def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
     (``lax.map``; a chunk with no seen pixel above the horizon skipped); the multiple-scattering field
     solved once for the block."""
     radiance_fn = _with_one_field(sky_radiance, sun_dir, params, model, True)
-
-    def chunk_fn(index):
-        return _radiance_unless_dark(radiance_fn, view_dirs[index], sun_dir, params, model, seen[index], True)
-
-    out = _map_chunks(chunk_fn, view_dirs.shape[0], chunk_pixels)
+    out = _chunked_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels, radiance_fn, True)
     return jnp.where(seen[:, None], out, jnp.zeros_like(out))
 
 
@@ -247,12 +253,8 @@ def _render_directions_jit(view_dirs, sun_dir, params, model, chunk_pixels, radi
         probe = radiance_fn(jnp.zeros((1, 3), view_dirs.dtype).at[:, 2].set(1.0), sun_dir, params, model)
         return jnp.zeros(batch_shape + probe.shape[1:], probe.dtype)
 
-    def chunk_fn(flat_index):
-        dirs = flat_dirs[flat_index]
-        return _radiance_unless_dark(radiance_fn, dirs, sun_dir, params, model, jnp.ones(flat_index.shape, bool),
-                                     skip_dark)
-
-    flat = _map_chunks(chunk_fn, n, chunk_pixels)
+    flat = _chunked_radiance(flat_dirs, jnp.ones((n,), bool), sun_dir, params, model, chunk_pixels, radiance_fn,
+                             skip_dark)
     return flat.reshape(batch_shape + flat.shape[1:])
 
 
