@@ -4,7 +4,8 @@
 
 Times, round-robin in one process (medians of ``--repeats`` rounds, every variant once per round),
 on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with the sun at zenith
-60 deg (RGB, float32, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` set for this process only):
+60 deg (RGB, float32, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` and one XLA CPU device per core,
+``--xla_force_host_platform_device_count``, set for this process only, unless ``XLA_FLAGS`` is set):
 
 * ``render_directions`` with the default ``Model()`` (spherical, 8 view nodes) and with 6 nodes;
 * ``render_skyview`` (the sky-view table, its build counted, every frame);
@@ -16,7 +17,14 @@ on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with th
   describes, rebuilt from that description with public functions) at 8, 10 and 12 view nodes;
 * the exp floor: one jitted pass of ``exp`` over an (8, 3, P) array and its node sum, the least any
   8-node kernel must do; frame times are also given as multiples of it (a ratio measured in the
-  same process, so less sensitive to the load of this shared machine than the milliseconds).
+  same process, so less sensitive to the load of this shared machine than the milliseconds);
+* the floors of the kinds of work a frame does, each the least of its kind: the arithmetic issue 13
+  counts per view node of its reference kernel (2 + 3 exps, 1 sqrt, 2 divisions, 1 rsqrt; at 6 and 8
+  nodes, tiled as that kernel is), one pass over the frame's memory ((P, 3) in, (P, 3) out), and one
+  gather per pixel from a table (a sky-view lookup gathers two);
+* with more than one CPU device: ``Model(nodes=6)`` and the 6-node arithmetic with the frame split over
+  the devices (``jax.pmap``). XLA on CPU runs a ``lax.map``'s tiles on one core; the devices are the
+  way this process gets the other cores to work on one frame.
 
 Each variant's maximum relative error over the dome (the ``bench_forward`` direction set: an
 equal-angle grid plus rings near the horizon and the sun) against the converged reference
@@ -31,7 +39,7 @@ import os
 import pathlib
 import time
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
+os.environ.setdefault("XLA_FLAGS", f"--xla_cpu_prefer_vector_width=512 --xla_force_host_platform_device_count={os.cpu_count() or 1}")
 
 SUN_ZENITH = 60.0
 ERROR_CASES = ((3.0, 60.0), (3.0, 85.0), (6.0, 60.0), (6.0, 85.0))  # (turbidity, sun zenith deg)
@@ -62,6 +70,9 @@ def variants(frame, sun, params):
 
     nodes = jnp.full((8, 3, frame.shape[0]), 0.1, frame.dtype)
     exp_floor = jax.jit(lambda x: sum(jnp.exp(-x[i]) for i in range(x.shape[0])))  # (3, P)
+    lookup_table = jnp.linspace(0.5, 1.5, 128 * 64 * 6, dtype=frame.dtype).reshape(128 * 64, 6)
+    node_arithmetic = jax.jit(_node_arithmetic_tiled, static_argnums=1)
+    directions_pass, one_gather = jax.jit(_directions_pass), jax.jit(_one_gather)
     out = {
         "default Model() (8 nodes)": direct(aj.Model()),
         "Model(nodes=6)": direct(aj.Model(nodes=6)),
@@ -75,8 +86,94 @@ def variants(frame, sun, params):
             lambda: aj.render_rows(frame.reshape(N_FRAME, N_FRAME, 3), sun, params, aj.Model()),
             lambda d, s, p: aj.render_rows(d, s, p, aj.Model())),
         "exp floor (8 x 3 x P exp + node sum)": (lambda: exp_floor(nodes), None),
+        NODE_FLOOR: (lambda: node_arithmetic(frame, 6), None),
+        "the same at 8 nodes": (lambda: node_arithmetic(frame, 8), None),
+        PASS_FLOOR: (lambda: directions_pass(frame), None),
+        GATHER_FLOOR: (lambda: one_gather(frame, lookup_table), None),
     })
+    n_dev = jax.local_device_count()
+    if n_dev > 1 and frame.shape[0] % (n_dev * 4096) == 0:
+        # XLA on CPU runs a lax.map's tiles on one core: the frame's halves on the CPU devices this process asks
+        # for (--xla_force_host_platform_device_count), sharded before the timed calls (pmap's output is)
+        shards = jax.pmap(lambda x: x)(frame.reshape(n_dev, -1, 3))
+        over = jax.pmap(lambda d: aj.render_directions(d, sun, params, aj.Model(nodes=6)))
+        floor_over = jax.pmap(lambda d: _node_arithmetic_tiled(d, 6))
+        out[f"Model(nodes=6) on {n_dev} CPU devices (pmap of render_directions; its values)"] = (
+            lambda: over(shards), None)
+        out[f"per-node arithmetic, 6 nodes, on {n_dev} CPU devices (pmap)"] = (lambda: floor_over(shards), None)
     return out
+
+
+#: The floor rows (no model: the least work of a kind, timed beside the model in the same rounds).
+NODE_FLOOR = "per-node arithmetic, 6 nodes (per node 2 + 3 exp, 1 sqrt, 2 div, 1 rsqrt; 3 channels)"
+PASS_FLOOR = "one pass: (P, 3) directions in, (P, 3) radiance out"
+GATHER_FLOOR = "one gather per pixel of a 6-value row of a 128 x 64 table, (P, 3) out"
+
+
+def _node_arithmetic(frame, n_nodes):
+    """(3, P): the operations issue 13 counts per view node of its reference kernel (2 exps for the densities,
+    3 for the channels' transmittances, 1 sqrt, 2 divisions, 1 rsqrt), on values derived from the directions
+    so that nothing folds, summed over ``n_nodes`` nodes: the arithmetic any such kernel must do, without the
+    geometry's bookkeeping."""
+    import jax
+    import jax.numpy as jnp
+
+    mu = frame[:, 2]
+
+    def per_node(mu):  # the channel-independent part, per node: (n, P) each
+        col_r = jnp.zeros_like(mu)
+        col_m = jnp.zeros_like(mu)
+        weight, depth_r, depth_m = [], [], []
+        for i in range(n_nodes):
+            t = (i + 0.5) / n_nodes
+            h = mu * t + 0.01 * t * t
+            rho_r, rho_m = jnp.exp(-h * 1.25), jnp.exp(-h * 8.3)
+            col_r = col_r + rho_r / (1.0 + h)
+            col_m = col_m + rho_m * h / (2.0 + h)
+            sun = jnp.sqrt(1.0 + h * h) * jax.lax.rsqrt(1.0 + mu * t)
+            weight.append(rho_r + rho_m)
+            depth_r.append(col_r * sun)
+            depth_m.append(col_m * sun)
+        return jnp.stack(weight), jnp.stack(depth_r), jnp.stack(depth_m)
+
+    # computed once into buffers: a conditional's result is one, and its predicate (true for every value, NaN
+    # included) is not known to XLA; fused instead, XLA recomputes the node chain per node and channel
+    # (jax.lax.optimization_barrier does not stop that on CPU)
+    key = mu[0]
+    weight, depth_r, depth_m = jax.lax.cond((key == key) | (key != key), per_node,
+                                            lambda m: tuple(jnp.zeros((n_nodes,) + m.shape, m.dtype)
+                                                            for _ in range(3)), mu)
+    k_r = jnp.asarray([0.3, 0.15, 0.08], mu.dtype)[:, None]
+    k_m = jnp.asarray([0.2, 0.18, 0.16], mu.dtype)[:, None]
+    return sum(weight[i] * jnp.exp(-(k_r * depth_r[i] + k_m * depth_m[i])) for i in range(n_nodes))
+
+
+def _node_arithmetic_tiled(frame, n_nodes, tile=4096):
+    """:func:`_node_arithmetic` over tiles of ``tile`` pixels (``lax.map``), as issue 13's reference kernel runs:
+    XLA on CPU gives each exp, sqrt and division a loop of its own, so untiled every one of them is a pass
+    over the frame's memory, tiled a pass over a cache-sized buffer."""
+    import jax
+    import jax.numpy as jnp
+
+    tiles = frame.reshape(-1, tile, 3)
+    out = jax.lax.map(lambda f: _node_arithmetic(f, n_nodes), tiles)  # (T, 3, tile)
+    return jnp.moveaxis(out, 1, 0).reshape(3, -1)
+
+
+def _directions_pass(frame):
+    """(P, 3) from the (P, 3) directions: one multiply-add per value, the memory traffic of any frame."""
+    return frame * 0.5 + 0.25
+
+
+def _one_gather(frame, table):
+    """(P, 3): one row of ``table`` (N, 6) per direction, at an index computed from it, combined linearly: the
+    least a per-pixel table lookup does (the sky-view table's gathers two such rows)."""
+    import jax.numpy as jnp
+
+    n = table.shape[0]
+    i = jnp.clip(((frame[:, 2] + frame[:, 0] * 0.01) * (n - 1)).astype(jnp.int32), 0, n - 1)
+    row = table[i]
+    return row[:, :3] * frame[:, 2:3] + row[:, 3:]
 
 
 def row_grid(sun_zenith: float, n_grid: int):
@@ -178,6 +275,14 @@ def main(argv=None) -> int:
         "sun's aureole, against the same reference). Issue 13's reference design: "
         "`benchmarks/issue_reference.py`, rebuilt from the issue's description (fixed node map, a = 4, "
         "Gauss-Legendre integration matrix for the view columns).", "",
+        "The rows without errors are floors, each the least work of a kind a frame does, timed in the same "
+        "rounds: a bare `exp` pass; the arithmetic issue 13 counts per view node of its reference kernel, on "
+        "values derived from the directions, the channel-independent part computed once per node and the "
+        "channels' exps in one pass, in tiles of 4096 pixels as that kernel runs (no geometry, no quadrature "
+        "rule: a kernel at that node count does at least this); one pass over the frame's memory; one "
+        "gather per pixel (the sky-view table's lookup does two, and the table's build besides). XLA on "
+        "CPU runs a `lax.map`'s tiles on one core; the `pmap` rows split the frame over the CPU devices "
+        "this process asked for, one per core.", "",
         "| variant | ms per frame | x exp floor | x default | first call s | "
         + " | ".join(f"max error, T{t:g} sun {z:g}" for t, z in ERROR_CASES) + " |",
         "|---|---|---|---|---|" + "---|" * len(ERROR_CASES),
