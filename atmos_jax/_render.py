@@ -10,6 +10,14 @@ A chunk with no pixel above the horizon (and, for cameras, inside the image)
 is not computed (``lax.cond``; the model gives 0 there): an equirectangular
 panorama pays for its sky half only.
 
+On CPU, an image or direction set of at least ``_MIN_PART_PIXELS`` pixels per
+core is rendered in parts, one per core, each called from a thread of its own:
+XLA's CPU client runs calls made from different threads at once, while the
+tiles of a ``lax.map`` run on one core (``benchmarks/results/floor.md``: the
+6-node frame in two parts from two threads, against the same frame in one
+call). The first part is called from the caller's thread (it compiles); the
+values are those of one call.
+
 With the package's model, :func:`render` cuts the image into blocks of a power
 of two of pixels (``_block_pixels``) and keeps two programs across processes
 (``persistent_call``): the block's directions, one small program per camera
@@ -33,6 +41,10 @@ Example:
 
 from __future__ import annotations
 
+import concurrent.futures
+import functools
+import os
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -46,6 +58,69 @@ from ._sky import multiple_scattering_at, sky_radiance, solve_multiple_scatterin
 __all__ = ["render", "render_directions"]
 
 DEFAULT_CHUNK_PIXELS = 65536
+#: On CPU, a render is cut into one part per core when every part has at least this many pixels (below, a
+#: thread's start and the parts' joining weigh against a frame of a few ms).
+_MIN_PART_PIXELS = 32768
+
+
+def _cores() -> int:
+    """The cores a render's parts may run on: those this process may use, on CPU; 1 off the CPU (a GPU's calls
+    are asynchronous already)."""
+    if jax.default_backend() != "cpu":
+        return 1
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _most_threads(threads: int | None) -> int:
+    """The threads a render's parts may be called from: ``threads``, or one per core (None); 1 off the CPU."""
+    return 1 if _cores() == 1 else (_cores() if threads is None else int(threads))
+
+
+def _n_parts(n_pixels: int, threads: int | None) -> int:
+    """How many parts :func:`render_directions` cuts ``n_pixels`` directions into: one per thread
+    (``_most_threads``), at least ``_MIN_PART_PIXELS`` each."""
+    return int(max(1, min(_most_threads(threads), int(n_pixels) // _MIN_PART_PIXELS)))
+
+
+def _check_threads(threads) -> None:
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"threads must be a positive integer or None (one per core), got {threads!r}")
+
+
+#: The programs (by ``_program_signature``) a render has called in this process: their next renders' parts
+#: run in threads; a program's first render calls its parts one after another from the caller's thread (they
+#: compile it once: calls from several threads at the first would each compile it).
+_CALLED: set = set()
+
+
+def _program_signature(static: tuple, arrays) -> tuple:
+    """What sets a render's radiance program: ``static`` (hashable: the model, sizes), the structure, shapes and
+    dtypes of the leaves of ``arrays`` (a pytree of the array arguments) and ``jax_enable_x64``."""
+    leaves, treedef = jax.tree_util.tree_flatten(arrays)
+    return static + (str(treedef), tuple((jnp.shape(x), str(jnp.result_type(x))) for x in leaves),
+                     bool(jax.config.jax_enable_x64))
+
+
+def _call_in_threads(calls, threads: int | None, signature: tuple):
+    """The results of the zero-argument ``calls`` (the parts of a render, all one program, ``signature``): called
+    from up to ``threads`` threads at once (None: one per core), each under this thread's ``jax_enable_x64``
+    (JAX's configuration contexts are per thread); one after another from this thread off the CPU, with
+    ``threads=1`` and at the program's first render in this process (``_CALLED``)."""
+    if len(calls) == 1 or _most_threads(threads) == 1 or signature not in _CALLED:
+        out = [call() for call in calls]
+        _CALLED.add(signature)
+        return out
+    x64 = bool(jax.config.jax_enable_x64)
+
+    def run(call):
+        with jax.enable_x64(x64):
+            return jax.block_until_ready(call())
+
+    # each call from a pool thread, waited for there (a call made from this thread, returning before its work is
+    # done, did not overlap with the others: ad hoc); a pool per render, not kept: nothing is left running
+    # between renders, and a forked process starts clean
+    with concurrent.futures.ThreadPoolExecutor(min(len(calls), _most_threads(threads))) as pool:
+        return [f.result() for f in [pool.submit(run, call) for call in calls]]
 
 
 def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
@@ -148,6 +223,7 @@ def render(
     chunk_pixels: int = DEFAULT_CHUNK_PIXELS,
     mask_invalid: bool = True,
     radiance_fn=None,
+    threads: int | None = None,
 ) -> Float[Array, "height width n_channels"]:
     """Sky radiance seen by every pixel of ``camera``.
 
@@ -164,6 +240,9 @@ def render(
         radiance_fn: stand-in for ``atmos_jax.sky_radiance`` with the same
             signature ``(view_dirs, sun_dir, params, model) -> (..., n_channels)``
             (tests, custom models); default the package's.
+        threads: on CPU, with concrete inputs (and, for ``render``, the package's model), the image's parts
+            are called from up to this many threads at once (None: one per core this process may use; 1: one
+            after another). The values do not depend on it.
 
     Returns:
         (height, width, n_channels) radiance in the units of ``sky_radiance``.
@@ -178,12 +257,13 @@ def render(
     sun_dir = jnp.asarray(sun_dir)
     if chunk_pixels < 1:
         raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
+    _check_threads(threads)
     if radiance_fn is not None:
         return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
     if is_traced((camera, sun_dir, params)):
         # under a transformation (grad, vmap, an outer jit): one traced program, differentiable throughout
         return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), sky_radiance, True)
-    return _render_blocks(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid))
+    return _render_blocks(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), threads)
 
 
 #: A render's pixels go through the model in blocks of a power of two of pixels, at least this many ...
@@ -201,24 +281,33 @@ def _block_pixels(n_pixels: int) -> int:
     return int(min(max(size, _MIN_BLOCK_PIXELS), _MAX_BLOCK_PIXELS))
 
 
-def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_invalid: bool):
+def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_invalid: bool, threads: int | None):
     """:func:`render` with the package's ``sky_radiance`` on concrete inputs: the image in blocks of
     ``_block_pixels`` pixels, each through two programs kept across processes (``persistent_call``):
     the block's directions and which pixels are seen (one small program per camera shape), and their
     radiance (one program per model and block size, whatever the camera: the costly compile, shared by
-    every image size in the block's range; the multiple-scattering field is solved once per block)."""
+    every image size in the block's range; the multiple-scattering field is solved once per block). On CPU
+    the blocks are halved down to one per thread (``_most_threads``; never below ``_MIN_PART_PIXELS``: the sizes
+    in a block's range still share one program) and called from ``threads`` threads (``_call_in_threads``)."""
     width, height = int(camera.width), int(camera.height)
     n = width * height
     dtype = jnp.result_type(camera.dtype, sun_dir)
     sun = jnp.asarray(sun_dir, dtype)
     block = _block_pixels(n)
+    while block // 2 >= _MIN_PART_PIXELS and -(-n // block) < _most_threads(threads):  # a block per thread, at
+        block //= 2  # least (by the block alone: every size in the block's range halves the same)
     chunk = min(chunk_pixels, block)
-    parts = []
-    for start in range(0, max(n, 1), block):
+    starts = range(0, max(n, 1), block)
+
+    def one_block(start):
         dirs, seen = persistent_call(_block_directions, camera, jnp.asarray(start, jnp.int32), n, block,
                                      bool(mask_invalid), jnp.dtype(dtype).name)
-        part = persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk)
-        parts.append(part if start + block <= n else part[: n - start])  # only the last block is cut
+        return persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk)
+
+    static = ("blocks", model, block, chunk, n, bool(mask_invalid), jnp.dtype(dtype).name)
+    parts = _call_in_threads([functools.partial(one_block, start) for start in starts], threads,
+                             _program_signature(static, (camera, sun, params)))
+    parts = [part if start + block <= n else part[: n - start] for start, part in zip(starts, parts)]  # the last cut
     flat = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
     return flat.reshape((height, width) + flat.shape[1:])
 
@@ -266,13 +355,15 @@ def render_directions(
     *,
     chunk_pixels: int = DEFAULT_CHUNK_PIXELS,
     radiance_fn=None,
+    threads: int | None = None,
 ) -> Float[Array, "*batch n_channels"]:
     """Sky radiance for arbitrary view directions, chunked like :func:`render`.
 
     Args:
         view_dirs: (..., 3) unit world vectors (x east, y north, z up).
         sun_dir: (3,) unit world vector toward the sun.
-        params, model, chunk_pixels, radiance_fn: as in :func:`render`.
+        params, model, chunk_pixels, radiance_fn, threads: as in :func:`render` (the directions' parts
+            are equal, the last padded with its final direction: one program for all of them).
 
     Returns:
         (..., n_channels) radiance.
@@ -288,5 +379,34 @@ def render_directions(
     view_dirs = jnp.asarray(view_dirs)
     if view_dirs.shape[-1:] != (3,):
         raise ValueError(f"view_dirs must have shape (..., 3), got {view_dirs.shape}")
-    return _render_directions_jit(view_dirs, jnp.asarray(sun_dir), params, model, int(chunk_pixels), fn,
-                                  radiance_fn is None)
+    _check_threads(threads)
+    sun_dir = jnp.asarray(sun_dir)
+    n = view_dirs.size // 3
+    parts = 1 if is_traced((view_dirs, sun_dir, params)) else _n_parts(n, threads)
+    if parts == 1:
+        return _render_directions_jit(view_dirs, sun_dir, params, model, int(chunk_pixels), fn, radiance_fn is None)
+    flat = view_dirs.reshape(-1, 3)
+    size = -(-n // parts)
+    starts = [min(i * size, n - size) for i in range(parts)]  # the last part ends at the last direction
+    calls = [functools.partial(_directions_part, flat, jnp.asarray(start, jnp.int32), size, sun_dir, params, model,
+                               int(chunk_pixels), fn, radiance_fn is None) for start in starts]
+    out = _call_in_threads(calls, threads, _program_signature(("directions", model, size, int(chunk_pixels), fn),
+                                                              (flat, sun_dir, params)))
+    return _joined(tuple(out), tuple(i * size - start for i, start in enumerate(starts)), view_dirs.shape[:-1])
+
+
+@eqx.filter_jit
+def _directions_part(flat_dirs, start, size: int, sun_dir, params, model, chunk_pixels: int, radiance_fn,
+                     skip_dark: bool):
+    """:func:`render_directions`' radiance at the ``size`` directions of ``flat_dirs`` from ``start`` (traced:
+    one program for every part of a direction set)."""
+    part = jax.lax.dynamic_slice(flat_dirs, (start, jnp.zeros_like(start)), (size, 3))
+    return _render_directions_jit(part, sun_dir, params, model, chunk_pixels, radiance_fn, skip_dark)
+
+
+@eqx.filter_jit
+def _joined(parts, skips, batch_shape):
+    """The parts' radiances joined into ``batch_shape + (C,)``, the first ``skips[i]`` rows of part ``i`` left
+    out (they repeat the part before)."""
+    flat = jnp.concatenate([part[skip:] for part, skip in zip(parts, skips)])
+    return flat.reshape(tuple(batch_shape) + flat.shape[1:])

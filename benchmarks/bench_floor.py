@@ -4,8 +4,7 @@
 
 Times, round-robin in one process (medians of ``--repeats`` rounds, every variant once per round),
 on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with the sun at zenith
-60 deg (RGB, float32, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` and one XLA CPU device per core,
-``--xla_force_host_platform_device_count``, set for this process only, unless ``XLA_FLAGS`` is set):
+60 deg (RGB, float32, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` set for this process only):
 
 * ``render_directions`` with the default ``Model()`` (spherical, 8 view nodes) and with 6 nodes;
 * ``render_skyview`` (the sky-view table, its build counted, every frame);
@@ -22,9 +21,9 @@ on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with th
   counts per view node of its reference kernel (2 + 3 exps, 1 sqrt, 2 divisions, 1 rsqrt; at 6 and 8
   nodes, tiled as that kernel is), one pass over the frame's memory ((P, 3) in, (P, 3) out), and one
   gather per pixel from a table (a sky-view lookup gathers two);
-* with more than one CPU device: ``Model(nodes=6)`` and the 6-node arithmetic with the frame split over
-  the devices (``jax.pmap``). XLA on CPU runs a ``lax.map``'s tiles on one core; the devices are the
-  way this process gets the other cores to work on one frame.
+* ``Model(nodes=6)`` with ``threads=1``: the frame in one call (``render_directions`` calls a large
+  frame's parts from one thread per core: XLA on CPU runs a ``lax.map``'s tiles on one core), and, with
+  more than one core, the 6-node arithmetic's floor with its parts called the same way.
 
 Each variant's maximum relative error over the dome (the ``bench_forward`` direction set: an
 equal-angle grid plus rings near the horizon and the sun) against the converged reference
@@ -39,7 +38,7 @@ import os
 import pathlib
 import time
 
-os.environ.setdefault("XLA_FLAGS", f"--xla_cpu_prefer_vector_width=512 --xla_force_host_platform_device_count={os.cpu_count() or 1}")
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
 
 SUN_ZENITH = 60.0
 ERROR_CASES = ((3.0, 60.0), (3.0, 85.0), (6.0, 60.0), (6.0, 85.0))  # (turbidity, sun zenith deg)
@@ -91,16 +90,19 @@ def variants(frame, sun, params):
         PASS_FLOOR: (lambda: directions_pass(frame), None),
         GATHER_FLOOR: (lambda: one_gather(frame, lookup_table), None),
     })
-    n_dev = jax.local_device_count()
-    if n_dev > 1 and frame.shape[0] % (n_dev * 4096) == 0:
-        # XLA on CPU runs a lax.map's tiles on one core: the frame's halves on the CPU devices this process asks
-        # for (--xla_force_host_platform_device_count), sharded before the timed calls (pmap's output is)
-        shards = jax.pmap(lambda x: x)(frame.reshape(n_dev, -1, 3))
-        over = jax.pmap(lambda d: aj.render_directions(d, sun, params, aj.Model(nodes=6)))
-        floor_over = jax.pmap(lambda d: _node_arithmetic_tiled(d, 6))
-        out[f"Model(nodes=6) on {n_dev} CPU devices (pmap of render_directions; its values)"] = (
-            lambda: over(shards), None)
-        out[f"per-node arithmetic, 6 nodes, on {n_dev} CPU devices (pmap)"] = (lambda: floor_over(shards), None)
+    n_threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    out["Model(nodes=6), threads=1 (the frame in one call)"] = (
+        lambda: aj.render_directions(frame, sun, params, aj.Model(nodes=6), threads=1), None)
+    if n_threads > 1 and frame.shape[0] % (n_threads * 4096) == 0:
+        # the floor on every core as the package's render_directions runs: the frame's parts called from one
+        # Python thread each (XLA's CPU client runs calls from different threads at once; a lax.map's tiles run
+        # on one core)
+        import concurrent.futures
+
+        pool = concurrent.futures.ThreadPoolExecutor(n_threads)
+        parts = list(frame.reshape(n_threads, -1, 3))
+        out[f"per-node arithmetic, 6 nodes, the frame in {n_threads} parts from {n_threads} threads"] = (
+            lambda: list(pool.map(lambda d: node_arithmetic(d, 6).block_until_ready(), parts)), None)
     return out
 
 
@@ -281,8 +283,8 @@ def main(argv=None) -> int:
         "channels' exps in one pass, in tiles of 4096 pixels as that kernel runs (no geometry, no quadrature "
         "rule: a kernel at that node count does at least this); one pass over the frame's memory; one "
         "gather per pixel (the sky-view table's lookup does two, and the table's build besides). XLA on "
-        "CPU runs a `lax.map`'s tiles on one core; the `pmap` rows split the frame over the CPU devices "
-        "this process asked for, one per core.", "",
+        "CPU runs a `lax.map`'s tiles on one core: `render_directions` calls a large frame's parts from one "
+        "thread per core (`threads=1`: one call), and the threads row of the arithmetic does the same.", "",
         "| variant | ms per frame | x exp floor | x default | first call s | "
         + " | ".join(f"max error, T{t:g} sun {z:g}" for t, z in ERROR_CASES) + " |",
         "|---|---|---|---|---|" + "---|" * len(ERROR_CASES),

@@ -233,3 +233,62 @@ def test_image_sizes_in_one_block_range_share_the_radiance_program(caplog):
     assert sum("_block_radiance" in m for m in compiled) == 1, compiled
     assert sum("_block_directions" in m for m in compiled) == 2, compiled
     assert small.shape == (20, 20, model.n_channels) and other.shape == (24, 30, model.n_channels)
+
+
+def _backend_compiles(run):
+    """``run()`` and the names of the programs XLA compiled meanwhile, in any thread (JAX's compile events)."""
+    names = []
+
+    def listen(event, duration, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            names.append(kw.get("fun_name"))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        out = run()
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    return out, names
+
+
+def test_parts_called_from_threads_equal_one_call_and_compile_nothing_more():
+    """On CPU a large render is cut into parts called from threads: the values are those of one call, under a
+    thread-local float32 context too, and a render after the first compiles nothing (each part's thread runs
+    the program the first render compiled, with the caller's jax_enable_x64)."""
+    from atmos_jax import Model, Params, sun_direction
+
+    model = Model(geometry="plane-parallel", nodes=2, n_bands=4)  # a configuration no other test renders
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(70001, 3))  # two parts of 35001, the second starting one direction early
+    dirs[:, 2] = np.abs(dirs[:, 2])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    sun, p = sun_direction(35.0, 80.0), Params.from_turbidity(2.5)
+    with jax.enable_x64(False):  # this thread's context, not the process's (float64 in the tests)
+        cam = FisheyeEquidistantCamera(260, 260, 130.0, 130.0, 130.0 / (np.pi / 2))  # 67,600 pixels: two blocks
+        d32, s32, p32 = jnp.asarray(dirs, jnp.float32), jnp.asarray(sun, jnp.float32), p.astype(jnp.float32)
+        one = np.asarray(render_directions(d32, s32, p32, model, threads=1))
+        image_one = np.asarray(render(cam, s32, p32, model, threads=1))
+        first = np.asarray(render_directions(d32, s32, p32, model, threads=2))
+        image_first = np.asarray(render(cam, s32, p32, model, threads=2))
+        (again, image_again), compiled = _backend_compiles(lambda: (
+            np.asarray(render_directions(d32, s32, p32, model, threads=2)),
+            np.asarray(render(cam, s32, p32, model, threads=2))))
+    assert one.dtype == np.float32 and one.shape == (70001, model.n_channels) and (one > 0).all()
+    for value in (first, again):
+        np.testing.assert_allclose(value, one, rtol=1e-6, atol=0)
+    for image in (image_first, image_again):
+        assert image.shape == (260, 260, model.n_channels) and image.dtype == np.float32
+        np.testing.assert_allclose(image, image_one, rtol=1e-6, atol=0)
+    assert not [n for n in compiled if n and ("radiance" in n or "directions" in n)], compiled
+    # a stand-in model goes through the same parts
+    many = jnp.asarray(dirs)
+    np.testing.assert_allclose(np.asarray(render_directions(many, SUN, PARAMS, MODEL, radiance_fn=stand_in_sky,
+                                                            threads=2)),
+                               np.asarray(stand_in_sky(many, SUN, PARAMS, MODEL)), rtol=1e-12, atol=1e-15)
+
+
+def test_threads_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="threads"):
+        render_directions(jnp.array([[0.0, 0.0, 1.0]]), SUN, PARAMS, MODEL, radiance_fn=stand_in_sky, threads=0)
+    with pytest.raises(ValueError, match="threads"):
+        render(PinholeCamera(2, 2, 30.0), SUN, PARAMS, MODEL, radiance_fn=stand_in_sky, threads=1.5)
