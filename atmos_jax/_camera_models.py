@@ -114,7 +114,11 @@ class _Camera(eqx.Module):
 @eqx.filter_jit
 def _directions_jit(camera, cols, rows):
     cam_dirs, _ = camera._camera_dirs(cols, rows)
-    return cam_dirs @ camera.rotation.astype(cols.dtype)  # = R.T @ d for each row vector
+    # R.T @ d for each row vector, as three sums of products: XLA on CPU hands a (P, 3) x (3, 3) dot to a
+    # library call, and elementwise the sums fuse with the directions (a 512 x 512 fisheye's rays 13.6 ->
+    # 10.6 ms, ad hoc)
+    rot = camera.rotation.astype(cols.dtype)
+    return jnp.stack([sum(cam_dirs[..., i] * rot[i, j] for i in range(3)) for j in range(3)], axis=-1)
 
 
 @eqx.filter_jit
