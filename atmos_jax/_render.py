@@ -117,10 +117,26 @@ def _call_in_threads(calls, threads: int | None, signature: tuple):
             return jax.block_until_ready(call())
 
     # each call from a pool thread, waited for there (a call made from this thread, returning before its work is
-    # done, did not overlap with the others: ad hoc); a pool per render, not kept: nothing is left running
-    # between renders, and a forked process starts clean
-    with concurrent.futures.ThreadPoolExecutor(min(len(calls), _most_threads(threads))) as pool:
-        return [f.result() for f in [pool.submit(run, call) for call in calls]]
+    # done, did not overlap with the others: ad hoc)
+    pool = _thread_pool(min(len(calls), _most_threads(threads)))
+    return [f.result() for f in [pool.submit(run, call) for call in calls]]
+
+
+_POOL: list = []  # [the pool, its size]: kept, as JAX's first call from a new thread costs more than later ones
+
+
+def _thread_pool(size: int) -> concurrent.futures.ThreadPoolExecutor:
+    """A pool of at least ``size`` threads, kept for later renders (idle threads cost nothing; a forked child
+    starts without it: ``os.register_at_fork`` below)."""
+    if not _POOL or _POOL[1] < size:
+        if _POOL:
+            _POOL[0].shutdown(wait=False)
+        _POOL[:] = [concurrent.futures.ThreadPoolExecutor(size, thread_name_prefix="atmos-jax-render"), size]
+    return _POOL[0]
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_POOL.clear)
 
 
 def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
