@@ -297,7 +297,8 @@ def inscattering_spherical(
       the atmosphere (``local_sun_cosine_bounds``: the sun's zenith angle +- 10.1 deg); the exact
       Chapman form when that range reaches below ``FIT_MU_MIN`` (a sun lower than 68.4 deg);
     * the per-ray terms of the node map (``view_ray_terms``) and the columns from the observer to space
-      computed over the whole frame before tiling;
+      computed in each tile (over the whole frame they were a pass over memory that the render's parts,
+      called from one thread per core, shared);
     * the channel-independent node quantities computed once per node, then every band in one pass of
       ``exp`` over (nodes, bands, pixels), into a buffer of its own (``band_sums_buffered``);
     * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
@@ -312,21 +313,27 @@ def inscattering_spherical(
         placement = jax.lax.stop_gradient(placement)
     h_c, k_r, k_m, h_m = placement
     mu_sun = jnp.asarray(mu_sun, dtype)
-    # the per-ray terms over the whole frame, once (in the tiles they were a dozen small programs per tile)
-    ray = view_ray_terms(mu_view, mu_sun, h_c, True, k_r, k_m, h_m)
-    top0_r, top0_m = observer_top_lengths(ray.mu, height_r, height_m)
+    # the per-ray terms in each tile: over the whole frame (before the tiles) they cost the same in one call, but
+    # were passes over memory that the parts of a render called from several threads shared (ad hoc, 512 x 512
+    # RGB, 8 nodes, parts from 2 threads: 21.0-25.1 -> 19.4-19.7 ms; one call 26.9-28.8 -> 27.0-30.0 ms)
     consts = (mu_sun, sca_r, sca_m, ext_r, ext_m, height_r, height_m)
-    per_pixel = (cos_theta, phase_r, phase_m, ray, top0_r, top0_m)
+
+    def with_rays(cos_theta, phase_r, phase_m, mu_view):
+        ray = view_ray_terms(mu_view, mu_sun, h_c, True, k_r, k_m, h_m)
+        top0_r, top0_m = observer_top_lengths(ray.mu, height_r, height_m)
+        return cos_theta, phase_r, phase_m, ray, top0_r, top0_m
+
+    per_pixel = (cos_theta, phase_r, phase_m, mu_view)
     # the sun-path fit, once per frame, over every local sun cosine the frame's rays can reach (geometry only: under
     # vmap over parameters the choice stays a real branch)
     mu_lo, mu_hi = local_sun_cosine_bounds(jax.lax.stop_gradient(mu_sun))
 
     def frame(sun_fit):
         if n <= 2 * tile_pixels:
-            return _spherical_tile(*per_pixel, *consts, sun_fit, n_nodes)
+            return _spherical_tile(*with_rays(*per_pixel), *consts, sun_fit, n_nodes)
         # (..., P) arrays, (B, P) result
-        return _map_pixel_tiles(lambda a: _spherical_tile(*a, *consts, sun_fit, n_nodes), per_pixel, tile_pixels,
-                                axis=-1)
+        return _map_pixel_tiles(lambda a: _spherical_tile(*with_rays(*a), *consts, sun_fit, n_nodes), per_pixel,
+                                tile_pixels, axis=-1)
 
     def fitted(operands):
         lo = jnp.maximum(mu_lo, FIT_MU_MIN)
