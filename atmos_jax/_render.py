@@ -44,6 +44,7 @@ from __future__ import annotations
 import concurrent.futures
 import functools
 import os
+import threading
 
 import equinox as eqx
 import jax
@@ -123,16 +124,17 @@ def _call_in_threads(calls, threads: int | None, signature: tuple):
 
 
 _POOL: list = []  # [the pool, its size]: kept, as JAX's first call from a new thread costs more than later ones
+_POOL_LOCK = threading.Lock()
 
 
 def _thread_pool(size: int) -> concurrent.futures.ThreadPoolExecutor:
     """A pool of at least ``size`` threads, kept for later renders (idle threads cost nothing; a forked child
-    starts without it: ``os.register_at_fork`` below)."""
-    if not _POOL or _POOL[1] < size:
-        if _POOL:
-            _POOL[0].shutdown(wait=False)
-        _POOL[:] = [concurrent.futures.ThreadPoolExecutor(size, thread_name_prefix="atmos-jax-render"), size]
-    return _POOL[0]
+    starts without it: ``os.register_at_fork`` below). A larger pool replaces a smaller one without shutting
+    it down: a render in another thread may still be submitting to it (its idle threads end with it)."""
+    with _POOL_LOCK:
+        if not _POOL or _POOL[1] < size:
+            _POOL[:] = [concurrent.futures.ThreadPoolExecutor(size, thread_name_prefix="atmos-jax-render"), size]
+        return _POOL[0]
 
 
 if hasattr(os, "register_at_fork"):

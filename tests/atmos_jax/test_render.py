@@ -280,6 +280,14 @@ def test_parts_called_from_threads_equal_one_call_and_compile_nothing_more():
         assert image.shape == (260, 260, model.n_channels) and image.dtype == np.float32
         np.testing.assert_allclose(image, image_one, rtol=1e-6, atol=0)
     assert not [n for n in compiled if n and ("radiance" in n or "directions" in n)], compiled
+    # renders from several threads of the caller's at once share the parts' pool
+    import concurrent.futures
+
+    with concurrent.futures.ThreadPoolExecutor(3) as callers:
+        together = list(callers.map(lambda t: np.asarray(render_directions(jnp.asarray(dirs), sun, p, model,
+                                                                           threads=t)), (1, 2, 3)))
+    for value in together[1:]:
+        np.testing.assert_allclose(value, together[0], rtol=1e-12, atol=0)
     # a stand-in model goes through the same parts
     many = jnp.asarray(dirs)
     np.testing.assert_allclose(np.asarray(render_directions(many, SUN, PARAMS, MODEL, radiance_fn=stand_in_sky,
