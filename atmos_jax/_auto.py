@@ -41,16 +41,18 @@ __all__ = ["choose_model", "candidate_models", "relative_cost", "reference_model
            "MS_LADDER", "MAX_FACTOR", "POLARIZATION_REFERENCE"]
 
 #: Measured frame times (ms) per geometry and view-node count: ``python -m benchmarks.calibrate_auto``
-#: (``benchmarks/results/auto_cost.md``: 512x512 RGB float32 ``render_directions``, sun zenith 60 deg, medians
-#: of round-robin rounds, 2-core Xeon @ 2.60GHz VM, 2026-12-17 13:12 UTC, after the spherical kernel's per-ray
-#: terms moved out of its tiles; a busier minute than the 09:35 calibration, about 1.2-1.3x slower throughout,
-#: with the same order of candidates). Plane-parallel is the cheaper geometry up to 12 nodes (0.59-0.89 of
-#: spherical) and the dearer one from 16 on (1.10-1.17x: its general kernel has no pixel tiles, the spherical
-#: kernel does); a spherical frame is about 2.6 ms per node plus 4 nodes' worth of per-pixel work. Only the
-#: order matters (:func:`candidate_models`), not the CPU's speed.
+#: (``benchmarks/results/auto_cost.md``: 512x512 RGB float32 ``render_directions`` in one call, ``threads=1``, as
+#: a fit's residual evaluates the model; sun zenith 60 deg, medians of round-robin rounds, 2-core Xeon @ 2.60GHz
+#: VM, 2026-12-17 20:34 UTC, in a slow phase of the VM, after the spherical kernel's per-ray terms moved back
+#: into its tiles; the candidates' order is that of the 13:12 calibration). Plane-parallel is the cheaper
+#: geometry up to 12 nodes (0.55-0.81 of spherical) and the dearer one from 16 on (1.14-1.17x: its general
+#: kernel has no pixel tiles, the spherical kernel does); a spherical frame is about 2.8 ms per node plus 4
+#: nodes' worth of per-pixel work. Only the order matters (:func:`candidate_models`), not the CPU's speed.
+#: (A render's parts in threads favour the tiled spherical kernel: ad hoc, with the default ``threads``, 0.87-1.04
+#: of plane-parallel's time up to 8 nodes; fits evaluate their model in one program.)
 _FRAME_MS = {
-    "plane-parallel": {2: 9.8, 3: 11.9, 4: 13.0, 6: 18.6, 8: 23.0, 12: 35.8, 16: 57.0, 24: 86.8, 32: 106.9},
-    "spherical": {2: 15.7, 3: 20.2, 4: 20.6, 6: 27.0, 8: 31.9, 12: 40.3, 16: 51.7, 24: 74.4, 32: 92.5},
+    "plane-parallel": {2: 10.1, 3: 11.1, 4: 12.6, 6: 19.0, 8: 25.3, 12: 36.3, 16: 63.8, 24: 94.1, 32: 114.5},
+    "spherical": {2: 16.0, 3: 20.3, 4: 21.4, 6: 27.6, 8: 31.3, 12: 44.6, 16: 55.6, 24: 80.5, 32: 100.1},
 }
 #: The converged multiple-scattering solve of the reference (streams per hemisphere, layers, Fourier
 #: modes, orders, output elevations): against 16/32/16/32/91 it differs by 0.06-0.13 % RMS and

@@ -2,7 +2,9 @@
 
     python -m benchmarks.calibrate_auto [--repeats N] [--out PATH]
 
-Times ``render_directions`` of a 512 x 512 RGB float32 frame (``benchmarks.hemisphere_dirs``, sun at
+Times ``render_directions`` (``threads=1``: one call, one program, as a fit's residual evaluates the
+chosen model; a render's parts in threads favour the tiled spherical kernel) of a 512 x 512 RGB float32
+frame (``benchmarks.hemisphere_dirs``, sun at
 zenith 60 deg, turbidity 3, ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` for this process only)
 for plane-parallel and spherical geometry at the node counts ``choose_model`` tries (2-32), in
 round-robin rounds in one process (medians): the table ``atmos_jax._auto._FRAME_MS`` holds (the
@@ -52,13 +54,13 @@ def main(argv=None) -> int:
     cases = {(m.geometry, m.nodes): m for m in aj.candidate_models(aj.Model(), geometries=GEOMETRIES)}
     node_counts = sorted({n for _, n in cases})
     for m in cases.values():
-        jax.block_until_ready(aj.render_directions(frame, sun, params, m))
+        jax.block_until_ready(aj.render_directions(frame, sun, params, m, threads=1))
     load_before = os.getloadavg()
     times = {k: [] for k in cases}
     for _ in range(a.repeats):
         for k, m in cases.items():
             t0 = time.perf_counter()
-            jax.block_until_ready(aj.render_directions(frame, sun, params, m))
+            jax.block_until_ready(aj.render_directions(frame, sun, params, m, threads=1))
             times[k].append(time.perf_counter() - t0)
     load_after = os.getloadavg()
     med = {k: float(np.median(t)) * 1e3 for k, t in times.items()}
@@ -75,7 +77,7 @@ def main(argv=None) -> int:
         f"{info['cores']} cores, jax {info['jax']}, `XLA_FLAGS={os.environ['XLA_FLAGS']}`. Load average before "
         f"the timed rounds {tuple(round(x, 2) for x in load_before)}, after {tuple(round(x, 2) for x in load_after)}.",
         "",
-        "Frame: `benchmarks.hemisphere_dirs(512)`, sun zenith 60 deg, turbidity 3, `render_directions`; medians of "
+        "Frame: `benchmarks.hemisphere_dirs(512)`, sun zenith 60 deg, turbidity 3, `render_directions` with `threads=1` (one call per frame, as a fit evaluates its model); medians of "
         f"{a.repeats} round-robin rounds after compile.",
         "",
         "| nodes | " + " | ".join(f"{g} ms" for g in GEOMETRIES) + " | plane-parallel / spherical |",
