@@ -21,6 +21,8 @@ on the 512 x 512 zenith x azimuth grid of ``benchmarks.hemisphere_dirs`` with th
   counts per view node of its reference kernel (2 + 3 exps, 1 sqrt, 2 divisions, 1 rsqrt; at 6 and 8
   nodes, tiled as that kernel is), one pass over the frame's memory ((P, 3) in, (P, 3) out), and one
   gather per pixel from a table (a sky-view lookup gathers two);
+* ``render`` of a 512 x 512 all-sky fisheye with the default ``Model()`` (a camera: its rays and mask
+  counted; the sky fills pi/4 of the frame);
 * ``Model(nodes=6)`` with ``threads=1``: the frame in one call (``render_directions`` calls a large
   frame's parts from one thread per core: XLA on CPU runs a ``lax.map``'s tiles on one core), and, with
   more than one core, the 6-node arithmetic's floor with its parts called the same way.
@@ -91,6 +93,9 @@ def variants(frame, sun, params):
         GATHER_FLOOR: (lambda: one_gather(frame, lookup_table), None),
     })
     n_threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    fisheye = aj.FisheyeEquidistantCamera(N_FRAME, N_FRAME, N_FRAME / 2, N_FRAME / 2, N_FRAME / 2)
+    out[f"render(FisheyeEquidistantCamera {N_FRAME} x {N_FRAME}), default Model() (its rays counted)"] = (
+        lambda: aj.render(fisheye, sun, params, aj.Model()), None)
     out["Model(nodes=6), threads=1 (the frame in one call)"] = (
         lambda: aj.render_directions(frame, sun, params, aj.Model(nodes=6), threads=1), None)
     if n_threads > 1 and frame.shape[0] % (n_threads * 4096) == 0:
