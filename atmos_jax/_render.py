@@ -381,7 +381,7 @@ def render_directions(
         view_dirs: (..., 3) unit world vectors (x east, y north, z up).
         sun_dir: (3,) unit world vector toward the sun.
         params, model, chunk_pixels, radiance_fn, threads: as in :func:`render` (the directions' parts
-            are equal, the last padded with its final direction: one program for all of them).
+            are of one size, the last starting early to end at the last direction: one program for all).
 
     Returns:
         (..., n_channels) radiance.
