@@ -102,14 +102,18 @@ def _program_signature(static: tuple, arrays) -> tuple:
                      bool(jax.config.jax_enable_x64))
 
 
-def _call_in_threads(calls, threads: int | None, signature: tuple):
-    """The results of the zero-argument ``calls`` (the parts of a render, all one program, ``signature``): called
-    from up to ``threads`` threads at once (None: one per core), each under this thread's ``jax_enable_x64``
-    (JAX's configuration contexts are per thread); one after another from this thread off the CPU, with
-    ``threads=1`` and at the program's first render in this process (``_CALLED``)."""
-    if len(calls) == 1 or _most_threads(threads) == 1 or signature not in _CALLED:
+def _call_in_threads(calls, threads: int | None, signature):
+    """The results of the zero-argument ``calls`` (the parts of a render, all one program, whose
+    ``_program_signature`` the zero-argument ``signature`` gives: computed only when there are parts to run in
+    threads): called from up to ``threads`` threads at once (None: one per core), each under this thread's
+    ``jax_enable_x64`` (JAX's configuration contexts are per thread); one after another from this thread off the
+    CPU, with ``threads=1`` and at the program's first render in this process (``_CALLED``)."""
+    if len(calls) == 1 or _most_threads(threads) == 1:
+        return [call() for call in calls]
+    key = signature()
+    if key not in _CALLED:
         out = [call() for call in calls]
-        _CALLED.add(signature)
+        _CALLED.add(key)
         return out
     x64 = bool(jax.config.jax_enable_x64)
 
@@ -324,7 +328,7 @@ def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_inval
 
     static = ("blocks", model, block, chunk, n, bool(mask_invalid), jnp.dtype(dtype).name)
     parts = _call_in_threads([functools.partial(one_block, start) for start in starts], threads,
-                             _program_signature(static, (camera, sun, params)))
+                             lambda: _program_signature(static, (camera, sun, params)))
     parts = [part if start + block <= n else part[: n - start] for start, part in zip(starts, parts)]  # the last cut
     flat = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
     return flat.reshape((height, width) + flat.shape[1:])
@@ -408,8 +412,8 @@ def render_directions(
     starts = [min(i * size, n - size) for i in range(parts)]  # the last part ends at the last direction
     calls = [functools.partial(_directions_part, flat, jnp.asarray(start, jnp.int32), size, sun_dir, params, model,
                                int(chunk_pixels), fn, radiance_fn is None) for start in starts]
-    out = _call_in_threads(calls, threads, _program_signature(("directions", model, size, int(chunk_pixels), fn),
-                                                              (flat, sun_dir, params)))
+    out = _call_in_threads(calls, threads, lambda: _program_signature(
+        ("directions", model, size, int(chunk_pixels), fn), (flat, sun_dir, params)))
     return _joined(tuple(out), tuple(i * size - start for i, start in enumerate(starts)), view_dirs.shape[:-1])
 
 
