@@ -10,7 +10,7 @@ A chunk with no pixel above the horizon (and, for cameras, inside the image)
 is not computed (``lax.cond``; the model gives 0 there): an equirectangular
 panorama pays for its sky half only.
 
-On CPU, an image or direction set of at least ``_MIN_PART_PIXELS`` pixels per
+On CPU, an image or direction set of at least ``MIN_PART_PIXELS`` pixels per
 core is rendered in parts, one per core, each called from a thread of its own:
 XLA's CPU client runs calls made from different threads at once, while the
 tiles of a ``lax.map`` run on one core (``benchmarks/results/floor.md``: the
@@ -41,10 +41,7 @@ Example:
 
 from __future__ import annotations
 
-import concurrent.futures
 import functools
-import os
-import threading
 
 import equinox as eqx
 import jax
@@ -54,97 +51,12 @@ from jaxtyping import Array, Float
 from ._constants import HORIZON_TOLERANCE
 from ._export_cache import is_traced, persistent_call
 from ._numerics import float_array
+from ._parts import MIN_PART_PIXELS, call_in_threads, check_threads, most_threads, n_parts, program_signature
 from ._sky import multiple_scattering_at, sky_radiance, solve_multiple_scattering
 
 __all__ = ["render", "render_directions"]
 
 DEFAULT_CHUNK_PIXELS = 65536
-#: On CPU, a render is cut into one part per core when every part has at least this many pixels (below, a
-#: thread's start and the parts' joining weigh against a frame of a few ms).
-_MIN_PART_PIXELS = 32768
-
-
-def _cores() -> int:
-    """The cores a render's parts may run on: those this process may use, on CPU; 1 off the CPU (a GPU's calls
-    are asynchronous already)."""
-    if jax.default_backend() != "cpu":
-        return 1
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
-def _most_threads(threads: int | None) -> int:
-    """The threads a render's parts may be called from: ``threads``, or one per core (None); 1 off the CPU."""
-    return 1 if _cores() == 1 else (_cores() if threads is None else int(threads))
-
-
-def _n_parts(n_pixels: int, threads: int | None) -> int:
-    """How many parts :func:`render_directions` cuts ``n_pixels`` directions into: one per thread
-    (``_most_threads``), at least ``_MIN_PART_PIXELS`` each."""
-    return int(max(1, min(_most_threads(threads), int(n_pixels) // _MIN_PART_PIXELS)))
-
-
-def _check_threads(threads) -> None:
-    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
-        raise ValueError(f"threads must be a positive integer or None (one per core), got {threads!r}")
-
-
-#: The programs (by ``_program_signature``) a render has called in this process: their next renders' parts
-#: run in threads; a program's first render calls its parts one after another from the caller's thread (they
-#: compile it once: calls from several threads at the first would each compile it).
-_CALLED: set = set()
-
-
-def _program_signature(static: tuple, arrays) -> tuple:
-    """What sets a render's radiance program: ``static`` (hashable: the model, sizes), the structure, shapes and
-    dtypes of the leaves of ``arrays`` (a pytree of the array arguments) and ``jax_enable_x64``."""
-    leaves, treedef = jax.tree_util.tree_flatten(arrays)
-    return static + (str(treedef), tuple((jnp.shape(x), str(jnp.result_type(x))) for x in leaves),
-                     bool(jax.config.jax_enable_x64))
-
-
-def _call_in_threads(calls, threads: int | None, signature):
-    """The results of the zero-argument ``calls`` (the parts of a render, all one program, whose
-    ``_program_signature`` the zero-argument ``signature`` gives: computed only when there are parts to run in
-    threads): called from up to ``threads`` threads at once (None: one per core), each under this thread's
-    ``jax_enable_x64`` (JAX's configuration contexts are per thread); one after another from this thread off the
-    CPU, with ``threads=1`` and at the program's first render in this process (``_CALLED``)."""
-    if len(calls) == 1 or _most_threads(threads) == 1:
-        return [call() for call in calls]
-    key = signature()
-    if key not in _CALLED:
-        out = [call() for call in calls]
-        _CALLED.add(key)
-        return out
-    x64 = bool(jax.config.jax_enable_x64)
-
-    def run(call):
-        with jax.enable_x64(x64):
-            return jax.block_until_ready(call())
-
-    # each call from a pool thread, waited for there (a call made from this thread, returning before its work is
-    # done, did not overlap with the others: ad hoc)
-    pool = _thread_pool(min(len(calls), _most_threads(threads)))
-    return [f.result() for f in [pool.submit(run, call) for call in calls]]
-
-
-_POOL: list = []  # [the pool, its size]: kept, as JAX's first call from a new thread costs more than later ones
-_POOL_LOCK = threading.Lock()
-
-
-def _thread_pool(size: int) -> concurrent.futures.ThreadPoolExecutor:
-    """A pool of at least ``size`` threads, kept for later renders (idle threads cost nothing; a forked child
-    starts without it: ``os.register_at_fork`` below). A larger pool replaces a smaller one without shutting
-    it down: a render in another thread may still be submitting to it (its idle threads end with it)."""
-    with _POOL_LOCK:
-        if not _POOL or _POOL[1] < size:
-            _POOL[:] = [concurrent.futures.ThreadPoolExecutor(size, thread_name_prefix="atmos-jax-render"), size]
-        return _POOL[0]
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_POOL.clear)
-
-
 def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
     """(chunk size, number of chunks) covering ``n_pixels`` (chunk never larger than needed)."""
     if chunk_pixels < 1:
@@ -279,7 +191,7 @@ def render(
     sun_dir = jnp.asarray(sun_dir)
     if chunk_pixels < 1:
         raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
-    _check_threads(threads)
+    check_threads(threads)
     if radiance_fn is not None:
         return _render_jit(camera, sun_dir, params, model, int(chunk_pixels), bool(mask_invalid), radiance_fn, False)
     if is_traced((camera, sun_dir, params)):
@@ -309,14 +221,14 @@ def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_inval
     the block's directions and which pixels are seen (one small program per camera shape), and their
     radiance (one program per model and block size, whatever the camera: the costly compile, shared by
     every image size in the block's range; the multiple-scattering field is solved once per block). On CPU
-    the blocks are halved down to one per thread (``_most_threads``; never below ``_MIN_PART_PIXELS``: the sizes
-    in a block's range still share one program) and called from ``threads`` threads (``_call_in_threads``)."""
+    the blocks are halved down to one per thread (``most_threads``; never below ``MIN_PART_PIXELS``: the sizes
+    in a block's range still share one program) and called from ``threads`` threads (``call_in_threads``)."""
     width, height = int(camera.width), int(camera.height)
     n = width * height
     dtype = jnp.result_type(camera.dtype, sun_dir)
     sun = jnp.asarray(sun_dir, dtype)
     block = _block_pixels(n)
-    while block // 2 >= _MIN_PART_PIXELS and -(-n // block) < _most_threads(threads):  # a block per thread, at
+    while block // 2 >= MIN_PART_PIXELS and -(-n // block) < most_threads(threads):  # a block per thread, at
         block //= 2  # least (by the block alone: every size in the block's range halves the same)
     chunk = min(chunk_pixels, block)
     starts = range(0, max(n, 1), block)
@@ -327,8 +239,8 @@ def _render_blocks(camera, sun_dir, params, model, chunk_pixels: int, mask_inval
         return persistent_call(_block_radiance, dirs, seen, sun, params, model, chunk)
 
     static = ("blocks", model, block, chunk, n, bool(mask_invalid), jnp.dtype(dtype).name)
-    parts = _call_in_threads([functools.partial(one_block, start) for start in starts], threads,
-                             lambda: _program_signature(static, (camera, sun, params)))
+    parts = call_in_threads([functools.partial(one_block, start) for start in starts], threads,
+                            lambda: program_signature(static, (camera, sun, params)))
     parts = [part if start + block <= n else part[: n - start] for start, part in zip(starts, parts)]  # the last cut
     flat = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
     return flat.reshape((height, width) + flat.shape[1:])
@@ -401,10 +313,10 @@ def render_directions(
     view_dirs = jnp.asarray(view_dirs)
     if view_dirs.shape[-1:] != (3,):
         raise ValueError(f"view_dirs must have shape (..., 3), got {view_dirs.shape}")
-    _check_threads(threads)
+    check_threads(threads)
     sun_dir = jnp.asarray(sun_dir)
     n = view_dirs.size // 3
-    parts = 1 if is_traced((view_dirs, sun_dir, params)) else _n_parts(n, threads)
+    parts = 1 if is_traced((view_dirs, sun_dir, params)) else n_parts(n, threads)
     if parts == 1:
         return _render_directions_jit(view_dirs, sun_dir, params, model, int(chunk_pixels), fn, radiance_fn is None)
     flat = view_dirs.reshape(-1, 3)
@@ -412,7 +324,7 @@ def render_directions(
     starts = [min(i * size, n - size) for i in range(parts)]  # the last part ends at the last direction
     calls = [functools.partial(_directions_part, flat, jnp.asarray(start, jnp.int32), size, sun_dir, params, model,
                                int(chunk_pixels), fn, radiance_fn is None) for start in starts]
-    out = _call_in_threads(calls, threads, lambda: _program_signature(
+    out = call_in_threads(calls, threads, lambda: program_signature(
         ("directions", model, size, int(chunk_pixels), fn), (flat, sun_dir, params)))
     return _joined(tuple(out), tuple(i * size - start for i, start in enumerate(starts)), view_dirs.shape[:-1])
 
