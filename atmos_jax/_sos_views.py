@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._fusion import computed_once
 from ._numerics import arcsin_unit
 from ._sos_tables import SOSConfig, sos_tables
 
@@ -56,19 +57,33 @@ def field_at_views(modes: Float[Array, "B M O"], tau_total: Float[Array, " B"], 
     t = sos_tables(cfg)
     dtype = modes.dtype
     n_bands, n_modes, n_out = modes.shape
-    f_out = horizon_factor(tau_total, jnp.asarray(t["mu_out"], dtype))  # (B, O)
     phi = np.linspace(0.0, np.pi, N_AZIMUTH)
     cos_m_phi = jnp.asarray(np.cos(np.arange(n_modes)[:, None] * phi[None, :]), dtype)  # (M, A)
-    table = jnp.einsum("bmo,ma->oab", modes / f_out[:, None, :], cos_m_phi).reshape(n_out * N_AZIMUTH, n_bands)
-    s = arcsin_unit(mu_v) * (1.0 / t["d_elev"])  # elevation (a polynomial: XLA's arcsin is ~20x slower) in steps
-    i0 = jnp.clip(jnp.floor(s), 0, n_out - 2)
-    fe = jnp.clip(s - i0, 0.0, 1.0)[:, None]
-    c = jnp.clip(cos_raz, -1.0, 1.0)
-    a = (0.5 * np.pi - jnp.sign(c) * arcsin_unit(jnp.abs(c))) * ((N_AZIMUTH - 1) / np.pi)  # azimuth in steps
-    j0 = jnp.clip(jnp.floor(a), 0, N_AZIMUTH - 2)
-    fa = jnp.clip(a - j0, 0.0, 1.0)[:, None]
-    k = (i0 * N_AZIMUTH + j0).astype(jnp.int32)
+
+    def table_of(modes, tau_total):  # (O * A, B): the rows a view's corners are gathered from
+        f_out = horizon_factor(tau_total, jnp.asarray(t["mu_out"], dtype))  # (B, O)
+        return jnp.einsum("bmo,ma->oab", modes / f_out[:, None, :], cos_m_phi).reshape(n_out * N_AZIMUTH, n_bands)
+
+    def corners(mu_v, cos_raz):  # each view's first corner in the table and its two interpolation weights
+        s = arcsin_unit(mu_v) * (1.0 / t["d_elev"])  # elevation (a polynomial: XLA's arcsin is ~20x slower) in steps
+        i0 = jnp.clip(jnp.floor(s), 0, n_out - 2)
+        c = jnp.clip(cos_raz, -1.0, 1.0)
+        a = (0.5 * np.pi - jnp.sign(c) * arcsin_unit(jnp.abs(c))) * ((N_AZIMUTH - 1) / np.pi)  # azimuth in steps
+        j0 = jnp.clip(jnp.floor(a), 0, N_AZIMUTH - 2)
+        return (i0 * N_AZIMUTH + j0).astype(jnp.int32), jnp.clip(s - i0, 0.0, 1.0), jnp.clip(a - j0, 0.0, 1.0)
+
+    def view_factor(tau_total, mu_v):  # (P, B)
+        return horizon_factor(tau_total, jnp.clip(mu_v, 0.0, 1.0)).T
+
+    # the table, the corners and the views' factor each computed into a buffer of their own (``computed_once``):
+    # fused into the gathers' loop, which does not vectorise, XLA recomputed the table's transpose and each
+    # view's corner arithmetic for every gathered element (ad hoc, 512 x 512 views, 3 bands, float32: that
+    # fusion took 8.7 of 10.4 ms)
+    table = computed_once(table_of, (modes, tau_total), tau_total[0])
+    k, fe, fa = computed_once(corners, (mu_v, cos_raz), jnp.sum(mu_v[:1]))
+    f_view = computed_once(view_factor, (tau_total, mu_v), tau_total[0])
+    fe, fa = fe[:, None], fa[:, None]
     pair = jax.vmap(lambda i: jax.lax.dynamic_slice(table, (i, jnp.zeros_like(i)), (2, n_bands)))  # i and i + 1
     lo, hi = pair(k), pair(k + N_AZIMUTH)
     val = (lo[:, 0] * (1.0 - fa) + lo[:, 1] * fa) * (1.0 - fe) + (hi[:, 0] * (1.0 - fa) + hi[:, 1] * fa) * fe
-    return jnp.maximum(val * horizon_factor(tau_total, jnp.clip(mu_v, 0.0, 1.0)).T, 0.0)
+    return jnp.maximum(val * f_view, 0.0)
