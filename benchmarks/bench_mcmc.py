@@ -13,6 +13,8 @@ import numpy as np
 
 import atmos_jax as aj
 
+from . import timed
+
 WL = tuple(np.linspace(400.0, 800.0, 200))
 MODEL = aj.Model(spectral="spectrum", wavelengths_nm=WL, nodes=8)
 LO = np.array([0.2, 2.0, 0.0])
@@ -66,12 +68,9 @@ def run(quick: bool = False) -> dict:
         rates = {}
         for batch in (32, 1024):
             w = jnp.asarray(theta_true * (1 + 1e-3 * rng.standard_normal((batch, 3))))
-            jax.block_until_ready(batched(w))
-            t0 = time.perf_counter()
-            reps = 5
-            for _ in range(reps):
-                jax.block_until_ready(batched(w))
-            rates[f"vmap_{batch}"] = batch * reps / (time.perf_counter() - t0)
+            # the median of 9 calls after the compile and warm-up calls (``timed``), as every timing here
+            _, seconds, _ = timed(lambda: batched(w), repeats=9)
+            rates[f"vmap_{batch}"] = batch / seconds
         jax.block_until_ready(single(jnp.asarray(walkers[0])))
         t0 = time.perf_counter()
         for w in walkers:

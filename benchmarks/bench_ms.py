@@ -13,9 +13,9 @@ The models are the ones the fits themselves choose (``model="auto"``, ``multiple
 Rows:
 
 * forward: (a) a 512 x 512 RGB frame (``spectral="rgb"``, float32) with the photo fit's geometry,
-  nodes and multiple-scattering setting: the single-scattering ``render_directions`` plus ONE
-  multiple-scattering field for the frame (``multiple_scattering_scans``; ``render_directions`` alone
-  would solve the field once per chunk); (b) the fit's own model at its 4096 directions, float64
+  nodes and multiple-scattering setting, as a user renders it (``render_directions``: its parts called
+  from one thread per core, each solving the multiple-scattering field once), beside the same frame's
+  single scattering in the same parts; (b) the fit's own model at its 4096 directions, float64
   (``sky_radiance_scans``, what a fit's whole-model evaluation costs); (c) the field alone there;
   (d, e) ``render_skyview`` and ``render_rows`` of (a)'s model on (a)'s frame, their field solved in the call.
   Max relative error over the ``bench_forward`` direction set (sun zenith 50 and 85 deg) against the
@@ -158,11 +158,13 @@ def forward_rows(fit_model, fit_dirs, quick: bool) -> list[dict]:
     frame = hemisphere_dirs(128 if quick else 512)
     v = jnp.asarray(frame, jnp.float32)
     s = jnp.asarray(aj.sun_direction(SUN_ZENITH, SUN_AZIMUTH), jnp.float32)
-    first, med, _ = timed(lambda: _split_jit(v, s, p.astype(jnp.float32), rgb, 16384), 9)
+    # the frame as a user renders it: render_directions with the multiple-scattering model (its parts in
+    # threads, each solving the field once), beside its single scattering in the same parts
+    first, med, _ = timed(lambda: aj.render_directions(v, s, p.astype(jnp.float32), rgb, chunk_pixels=16384), 9)
     first_ss, med_ss, _ = timed(lambda: aj.render_directions(v, s, p.astype(jnp.float32),
                                                              rgb.replace(multiple_scattering="none"),
                                                              chunk_pixels=16384), 9)
-    row = dict(label=f"{len(frame)} directions RGB float32: render_directions + one field", model=rgb.describe(),
+    row = dict(label=f"{len(frame)} directions RGB float32: render_directions (one field per part)", model=rgb.describe(),
                model_words=describe(rgb), pixels=len(frame), dtype="float32", frame_ms=med * 1e3,
                compile_s=first - med, single_scattering_ms=med_ss * 1e3)
     with jax.enable_x64(True):
@@ -317,8 +319,8 @@ def mcmc_rows(quick: bool) -> dict:
     # of 200 bands): small batches; the expansion (what sample_posterior's walkers evaluate) and single
     # scattering with bench_mcmc's batches
     plans = (("multiple_scattering", model, (2, 4) if quick else (4, 16), 2),
-             ("expanded_multiple_scattering", model, (32, 1024), 5),
-             ("single_scattering", model.replace(multiple_scattering="none"), (32, 1024), 5))
+             ("expanded_multiple_scattering", model, (32, 1024), 9),
+             ("single_scattering", model.replace(multiple_scattering="none"), (32, 1024), 9))
     with jax.enable_x64(True):
         for label, m, batches, reps in plans:
             log_prob, theta_true = (expanded_log_prob if label.startswith("expanded") else log_prob_factory)(m)
@@ -327,13 +329,11 @@ def mcmc_rows(quick: bool) -> dict:
             rates, first = {}, {}
             for batch in batches:
                 w = jnp.asarray(theta_true * (1 + 1e-3 * rng.standard_normal((batch, 3))))
-                t0 = time.perf_counter()
-                jax.block_until_ready(batched(w))
-                first[f"vmap_{batch}"] = time.perf_counter() - t0
-                t0 = time.perf_counter()
-                for _ in range(reps):
-                    jax.block_until_ready(batched(w))
-                rates[f"vmap_{batch}"] = batch * reps / (time.perf_counter() - t0)
+                # the median of ``reps`` calls after the compile and warm-up calls (``timed``; one warm-up
+                # call for the whole model, whose calls take seconds)
+                first[f"vmap_{batch}"], seconds, _ = timed(lambda: batched(w), repeats=reps,
+                                                           warmup=3 if reps > 2 else 1)
+                rates[f"vmap_{batch}"] = batch / seconds
             out["evals_per_s"][label] = rates
             out.setdefault("first_call_s", {})[label] = first
     ms, ss = out["evals_per_s"]["multiple_scattering"], out["evals_per_s"]["single_scattering"]
