@@ -19,7 +19,7 @@ from ._integrate import inscattering_plane_parallel_layers, inscattering_quadrat
 from ._model import Model
 from ._multiple import (MultipleScatteringField, multiple_scattering_field, multiple_scattering_from_field,
                         multiple_scattering_radiance)
-from ._numerics import float_array
+from ._numerics import dot3, float_array
 from ._optical import optical_length_to_top_plane_parallel, optical_length_to_top_quadrature, optical_length_to_top_spherical
 from ._params import Params
 
@@ -55,7 +55,7 @@ def sky_spectral_radiance(
         cos_t = jnp.clip(jnp.sum(v * sun_dirs, axis=-1), -1.0, 1.0)
         mu_sun = sun_dirs[:, 2]
     else:
-        cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+        cos_t = jnp.clip(dot3(v, sun_dir), -1.0, 1.0)
         mu_sun = sun_dir[2]
     mu_sun_col = mu_sun[:, None] if per_row else mu_sun  # broadcasts against (P, B)
     params = params.astype(dtype)
@@ -201,7 +201,7 @@ def multiple_scattering_scans(
     p = params.astype(dtype)
 
     def per_sun(sun_dir):
-        cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+        cos_t = jnp.clip(dot3(v, sun_dir), -1.0, 1.0)
         return multiple_scattering_radiance(v[:, 2], cos_t, sun_dir[2], p, model, wavelength_m)
 
     ms = jax.vmap(per_sun)(sun_dirs)  # (U, P, B)
@@ -224,7 +224,7 @@ def multiple_scattering_at(view_dirs: Float[ArrayLike, "P 3"], sun_dir: Float[Ar
     ``sky_radiance(..., model.replace(multiple_scattering="none"))`` it adds up to ``sky_radiance(..., model)``."""
     v = float_array(view_dirs)
     sun_dir = jnp.asarray(sun_dir, v.dtype)
-    cos_t = jnp.clip(v @ sun_dir, -1.0, 1.0)
+    cos_t = jnp.clip(dot3(v, sun_dir), -1.0, 1.0)
     return to_channels(multiple_scattering_from_field(field, v[:, 2], cos_t, model).astype(v.dtype), model)
 
 

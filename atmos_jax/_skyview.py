@@ -46,7 +46,7 @@ from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass,
 from ._constants import HORIZON_TOLERANCE
 from ._fusion import computed_once, materialize
 from ._node_sums import band_sums
-from ._numerics import float_array, safe_sqrt
+from ._numerics import dot3, float_array, safe_sqrt
 from ._sky import multiple_scattering_at, solve_multiple_scattering
 from ._view_nodes import path_lengths, view_nodes_node_major
 
@@ -99,7 +99,7 @@ def _phase_free(view_dirs, sun_dir, params, model):
     wavelength_m = band_wavelengths_m(model, dtype)
     sca_r, sca_m, ext_r, ext_m = band_coefficients(params, model, wavelength_m)
     mu_v = view_dirs[:, 2]
-    cos_t = jnp.clip(view_dirs @ sun_dir, -1.0, 1.0)
+    cos_t = jnp.clip(dot3(view_dirs, sun_dir), -1.0, 1.0)
     hr, hm = params.rayleigh_scale_height, params.aerosol_scale_height
     spherical = model.geometry == "spherical"
     nodes = view_nodes_node_major(mu_v, cos_t, sun_dir[2], hr, model.nodes, spherical, jnp.min(ext_r),
