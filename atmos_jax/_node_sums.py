@@ -45,20 +45,36 @@ def _is_zero(t):
     return isinstance(t, jax.custom_derivatives.SymbolicZero)
 
 
-def _node_sums_jvp(primals, tangents):
+def _node_sums_jvp(primals, tangents, key=None):
+    """The JVP of :func:`band_sums` (and, with its ``key``, of :func:`band_sums_buffered`: the moments then
+    computed into buffers of their own)."""
     ext_r, ext_m, wr, wm, tau_r, tau_m = primals
     d_er, d_em, d_wr, d_wm, d_tr, d_tm = tangents
     tau, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
     wr_t, wm_t = wr[:, None, :] * trans, wm[:, None, :] * trans
-    out = (sum_leading(wr_t), sum_leading(wm_t))
+    if key is None:
+        out = (sum_leading(wr_t), sum_leading(wm_t))
+    else:  # the sums, which the tangents' products use, into buffers as well (below)
+        out = computed_once(lambda *a: _weighted_node_sums(a[2], a[3], _transmittance(a[0], a[1], a[4], a[5])[1]),
+                            primals, key)
     live = tau < 80.0
     t_r = jnp.zeros_like(out[0])
     t_m = jnp.zeros_like(out[1])
     for d_e, tau_i in ((d_er, tau_r), (d_em, tau_m)):
         if not _is_zero(d_e):  # sum_n w T tau_i, once for any number of tangents
-            ti = jnp.where(live, tau_i[:, None, :], 0.0)
-            t_r = t_r - d_e[:, None] * sum_leading(wr_t * ti)
-            t_m = t_m - d_e[:, None] * sum_leading(wm_t * ti)
+            def moments(ext_r, ext_m, wr, wm, tau_r, tau_m, tau_i):
+                tau, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
+                ti = jnp.where(tau < 80.0, tau_i[:, None, :], 0.0)
+                return sum_leading(wr[:, None, :] * trans * ti), sum_leading(wm[:, None, :] * trans * ti)
+
+            args = (ext_r, ext_m, wr, wm, tau_r, tau_m, tau_i)
+            # into a buffer (``computed_once``) where a key is given: under jax.jacfwd the moments are one
+            # (B, P) pair for every tangent, but XLA fused them into the tangents' (n_params, B, P) product and
+            # computed them once per parameter (ad hoc, the 5-parameter 64 x 64 x 3 float64 benchmark: that
+            # fusion was 1.9 of the Jacobian's 3.7 ms)
+            m_r, m_m = moments(*args) if key is None else computed_once(moments, args, key)
+            t_r = t_r - d_e[:, None] * m_r
+            t_m = t_m - d_e[:, None] * m_m
     if not _is_zero(d_wr):
         t_r = t_r + sum_leading(d_wr[:, None, :] * trans)
     if not _is_zero(d_wm):
@@ -90,4 +106,5 @@ def band_sums_buffered(ext_r, ext_m, wr, wm, tau_r, tau_m, key):
     return _weighted_node_sums(wr, wm, trans)
 
 
-band_sums_buffered.defjvp(lambda primals, tangents: _node_sums_jvp(primals[:6], tangents[:6]), symbolic_zeros=True)
+band_sums_buffered.defjvp(lambda primals, tangents: _node_sums_jvp(primals[:6], tangents[:6], primals[6]),
+                          symbolic_zeros=True)
