@@ -45,36 +45,39 @@ def _is_zero(t):
     return isinstance(t, jax.custom_derivatives.SymbolicZero)
 
 
+def _sums_and_moments(ext_r, ext_m, wr, wm, tau_r, tau_m, trans, *columns):
+    """The node sums ``(sum_n wr T, sum_n wm T)`` and, per (n, P) column ``tau_i`` of ``columns``, the moments
+    ``(sum_n wr T tau_i, sum_n wm T tau_i)`` (``tau_i`` taken as 0 where the exponent is clamped)."""
+    live = _transmittance(ext_r, ext_m, tau_r, tau_m)[0] < 80.0
+    wr_t, wm_t = wr[:, None, :] * trans, wm[:, None, :] * trans
+    moments = []
+    for tau_i in columns:
+        ti = jnp.where(live, tau_i[:, None, :], 0.0)
+        moments.append((sum_leading(wr_t * ti), sum_leading(wm_t * ti)))
+    return (sum_leading(wr_t), sum_leading(wm_t)), tuple(moments)
+
+
 def _node_sums_jvp(primals, tangents, key=None):
-    """The JVP of :func:`band_sums` (and, with its ``key``, of :func:`band_sums_buffered`: the moments then
-    computed into buffers of their own)."""
+    """The JVP of :func:`band_sums` (and, with its ``key``, of :func:`band_sums_buffered`: the transmittance, then
+    the sums and moments, each computed into buffers of their own)."""
     ext_r, ext_m, wr, wm, tau_r, tau_m = primals
     d_er, d_em, d_wr, d_wm, d_tr, d_tm = tangents
-    tau, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
-    wr_t, wm_t = wr[:, None, :] * trans, wm[:, None, :] * trans
-    if key is None:
-        out = (sum_leading(wr_t), sum_leading(wm_t))
-    else:  # the sums, which the tangents' products use, into buffers as well (below)
-        out = computed_once(lambda *a: _weighted_node_sums(a[2], a[3], _transmittance(a[0], a[1], a[4], a[5])[1]),
-                            primals, key)
-    live = tau < 80.0
+
+    def once(fn, operands):
+        # into buffers where a key is given: the transmittance as the primal computes it; and under jax.jacfwd the
+        # sums and moments are one (B, P) array each for every tangent, but XLA fused them into the tangents'
+        # (n_params, B, P) products and computed them once per parameter (ad hoc, the 5-parameter 64 x 64 x 3
+        # float64 benchmark: that fusion was 1.9 of the Jacobian's 3.7 ms)
+        return fn(*operands) if key is None else computed_once(fn, operands, key)
+
+    trans = once(lambda *a: _transmittance(*a)[1], (ext_r, ext_m, tau_r, tau_m))
+    extinction = [(d_e, tau_i) for d_e, tau_i in ((d_er, tau_r), (d_em, tau_m)) if not _is_zero(d_e)]
+    out, moments = once(_sums_and_moments, primals + (trans,) + tuple(tau_i for _, tau_i in extinction))
     t_r = jnp.zeros_like(out[0])
     t_m = jnp.zeros_like(out[1])
-    for d_e, tau_i in ((d_er, tau_r), (d_em, tau_m)):
-        if not _is_zero(d_e):  # sum_n w T tau_i, once for any number of tangents
-            def moments(ext_r, ext_m, wr, wm, tau_r, tau_m, tau_i):
-                tau, trans = _transmittance(ext_r, ext_m, tau_r, tau_m)
-                ti = jnp.where(tau < 80.0, tau_i[:, None, :], 0.0)
-                return sum_leading(wr[:, None, :] * trans * ti), sum_leading(wm[:, None, :] * trans * ti)
-
-            args = (ext_r, ext_m, wr, wm, tau_r, tau_m, tau_i)
-            # into a buffer (``computed_once``) where a key is given: under jax.jacfwd the moments are one
-            # (B, P) pair for every tangent, but XLA fused them into the tangents' (n_params, B, P) product and
-            # computed them once per parameter (ad hoc, the 5-parameter 64 x 64 x 3 float64 benchmark: that
-            # fusion was 1.9 of the Jacobian's 3.7 ms)
-            m_r, m_m = moments(*args) if key is None else computed_once(moments, args, key)
-            t_r = t_r - d_e[:, None] * m_r
-            t_m = t_m - d_e[:, None] * m_m
+    for (d_e, _), (m_r, m_m) in zip(extinction, moments):  # sum_n w T tau_i, once for any number of tangents
+        t_r = t_r - d_e[:, None] * m_r
+        t_m = t_m - d_e[:, None] * m_m
     if not _is_zero(d_wr):
         t_r = t_r + sum_leading(d_wr[:, None, :] * trans)
     if not _is_zero(d_wm):
@@ -85,9 +88,9 @@ def _node_sums_jvp(primals, tangents, key=None):
             d_tau = d_tau + ext_r[None, :, None] * d_tr[:, None, :]
         if not _is_zero(d_tm):
             d_tau = d_tau + ext_m[None, :, None] * d_tm[:, None, :]
-        d_tau = jnp.where(live, d_tau, 0.0)
-        t_r = t_r - sum_leading(wr_t * d_tau)
-        t_m = t_m - sum_leading(wm_t * d_tau)
+        d_tau = jnp.where(_transmittance(ext_r, ext_m, tau_r, tau_m)[0] < 80.0, d_tau, 0.0) * trans
+        t_r = t_r - sum_leading(wr[:, None, :] * d_tau)
+        t_m = t_m - sum_leading(wm[:, None, :] * d_tau)
     return out, (t_r, t_m)
 
 
