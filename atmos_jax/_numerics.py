@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._vector_log import vector_log
+
 __all__ = [
     "safe_sqrt",
     "safe_div",
@@ -108,7 +110,7 @@ def safe_log(x: Float[ArrayLike, "..."], floor: float | None = None) -> Float[Ar
     f = tiny_for(x) if floor is None else floor
     ok = x > f
     xs = jnp.where(ok, x, 1.0)
-    return jnp.where(ok, jnp.log(xs), jnp.log(f) * jnp.ones_like(x))
+    return jnp.where(ok, vector_log(xs), jnp.log(f) * jnp.ones_like(x))
 
 
 def safe_arccos(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
@@ -179,7 +181,7 @@ def log_one_minus(y: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     (``e`` matters only where ``y`` is small). Relative error below 2e-7 in float32 and 3e-16 in
     float64 over ``y`` in [1e-12, 0.98] (tests/atmos_jax/test_numerics.py, under jit, so a
     compiler that simplified ``(1 - u) - y`` to 0 would fail it). XLA on CPU lowers ``log1p`` to
-    about twice the work of ``log``: the view-node map's two ``log1p`` per node were a sixth of the
+    about twice the work of ``log`` (and float64 ``log`` to a scalar call, hence :func:`vector_log`): the view-node map's two ``log1p`` per node were a sixth of the
     default spherical kernel's time (ad hoc, 512 x 512 RGB float32, this session's 2-core VM).
     ``y = 1`` gives ``-inf``, as ``log1p(-1)``.
 
@@ -190,4 +192,4 @@ def log_one_minus(y: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     y = jnp.asarray(y)
     u = 1.0 - y
     rounding = (1.0 - u) - y
-    return jnp.log(u) + rounding * (1.0 + y)
+    return vector_log(u) + rounding * (1.0 + y)

@@ -24,10 +24,14 @@ def test_log_one_minus_is_as_accurate_as_log1p_under_jit_and_differentiates():
     fn = jax.jit(log_one_minus)  # under jit, as the node map uses it: a simplified-away correction fails here
     for dtype, tol in ((np.float32, 2e-7), (np.float64, 3e-16)):
         yd = y.astype(dtype)
-        exact = np.log1p(-yd.astype(np.float64))
+        # the exact value from extended precision where the platform has it (numpy's float64 log1p is
+        # itself up to 1.1e-16 off here), else numpy's with that much more tolerance
+        extended = np.finfo(np.longdouble).nmant >= 63
+        exact = (np.log1p(-yd.astype(np.longdouble)) if extended else np.log1p(-yd.astype(np.float64)))
+        tol = tol if extended or dtype == np.float32 else tol + 1.2e-16
         got = np.asarray(fn(jnp.asarray(yd)), np.float64)
         assert got.dtype == np.float64 and fn(jnp.asarray(yd)).dtype == dtype
-        rel = np.abs(got - exact) / np.maximum(np.abs(exact), 1e-300)
+        rel = (np.abs(got - exact) / np.maximum(np.abs(exact), 1e-300)).astype(np.float64)
         assert rel.max() < tol, (dtype, rel.max())
     grad = np.asarray(jax.jit(jax.vmap(jax.grad(log_one_minus)))(jnp.asarray([0.0, 1e-9, 0.5, 0.98])))
     np.testing.assert_allclose(grad, -1.0 / (1.0 - np.array([0.0, 1e-9, 0.5, 0.98])), rtol=1e-12)
