@@ -57,6 +57,10 @@ def computed_once(fn, operands, key):
 
 
 def _true_unknown_to_xla(key):
-    """``key == key or key != key``: true for every value of ``key`` (NaN included), not folded by XLA."""
-    key = jnp.asarray(key)
+    """``key == key or key != key``: true for every value of ``key`` (NaN included), not folded by XLA, even
+    where ``key`` is a constant of the program (a jitted function closing over its sun or views): the
+    optimization barrier keeps XLA's constant folding from evaluating the predicate, which removed the
+    conditional and with it the buffer (ad hoc: ``bench_gradients``' frozen-node value + Jacobian, which
+    closes over its data, took 6.5 ms so and 2.0 ms with the data passed as arguments)."""
+    key = jax.lax.optimization_barrier(jnp.asarray(key))
     return (key == key) | (key != key)
