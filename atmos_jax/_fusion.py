@@ -3,11 +3,11 @@
 XLA fuses an elementwise producer into every consumer and, into a gather, recomputes the
 producer for every gathered element. On CPU ``jax.lax.optimization_barrier`` does not stop this
 (the barrier is removed before fusion). The output of a ``lax.cond`` is a buffer: a conditional
-whose predicate XLA cannot fold, with the identity in the branch that is taken, makes XLA
-compute its operands once and store them.
+whose predicate XLA cannot fold, with the computation in the branch that is taken, makes XLA
+compute it once and store it.
 
 Measured ad hoc (the module patched, alternating in one process; 512 x 512 RGB float32, 2-core CPU): the
-sky-view table's build + lookup with its per-pixel values and table materialised 4.29 ms, fused 8.42 ms.
+sky-view table's build + lookup with its per-pixel values and table in buffers 4.29 ms, fused 8.42 ms.
 """
 
 from __future__ import annotations
@@ -15,36 +15,19 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["materialize", "computed_once"]
-
-
-def materialize(tree, key):
-    """``tree`` unchanged, computed once into buffers (its value and derivatives are those of ``tree``).
-
-    Args:
-        tree: a pytree of arrays.
-        key: a traced scalar (any value, NaN included) XLA cannot know at compile time; the
-            predicate ``key == key or key != key`` is true for every value but is not folded.
-
-    Under ``vmap`` with a batched ``key`` the conditional becomes a select and the effect is lost
-    (the value is still right).
-
-    Example:
-        >>> x = jnp.arange(3.0)
-        >>> materialize(x * 2.0, x[0]).tolist()
-        [0.0, 2.0, 4.0]
-    """
-    return jax.lax.cond(_true_unknown_to_xla(key), lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
+__all__ = ["computed_once"]
 
 
 def computed_once(fn, operands, key):
     """``fn(*operands)``, computed inside a conditional so that its result is a buffer of its own.
 
-    Unlike :func:`materialize` (which copies an already computed value), ``fn``'s own loops write the
-    conditional's result, so nothing is copied; and XLA cannot fuse ``fn``'s work into the consumers
-    (it would otherwise, for example, put an ``exp`` inside a reduction loop that does not vectorise).
-    ``key``: a traced scalar as for :func:`materialize` (under ``vmap`` with a batched ``key`` the
-    conditional becomes a select of both branches: the value is still right).
+    ``fn``'s own loops write the conditional's result, so nothing is copied (a conditional returning values
+    computed outside it, its branch the identity, costs a copy of each); and XLA cannot fuse ``fn``'s work
+    into the consumers (it would otherwise, for example, put an ``exp`` inside a reduction loop that does not
+    vectorise).
+    ``key``: a traced scalar (any value, NaN included) XLA cannot know at compile time; the predicate
+    ``key == key or key != key`` is true for every value but is not folded. Under ``vmap`` with a batched
+    ``key`` the conditional becomes a select of both branches: the value is still right.
 
     Example:
         >>> x = jnp.arange(3.0)

@@ -261,8 +261,8 @@ def _spherical_tile(cos_theta, phase_r, phase_m, ray, top0_r, top0_m, mu_sun, sc
     else:  # the local sun cosines lie in the fit's range (local_sun_cosine_bounds); the clip guards rounding
         inv_mu = 1.0 / jnp.maximum(nodes.mu_sun, sun_fit.mu_lo)
         sun_r, sun_m = evaluate_sun_path_fit(sun_fit, nodes.h, inv_mu, rho_r, rho_m, H_r, H_m)
-    # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; forcing
-    # them into buffers with _fusion.materialize was slower in an ad-hoc A/B, so it stays a barrier)
+    # the channel-independent per-node quantities behind a barrier (on CPU XLA drops it before fusion; copying
+    # them into buffers through a conditional was slower in an ad-hoc A/B, so it stays a barrier)
     wr, wm, tau_r, tau_m = jax.lax.optimization_barrier((rho_r * nodes.w, rho_m * nodes.w, view_r + sun_r,
                                                          view_m + sun_m))
     sum_r, sum_m = band_sums_buffered(ext_r, ext_m, wr, wm, tau_r, tau_m, mu_sun)  # (B, P)

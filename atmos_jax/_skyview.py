@@ -44,7 +44,7 @@ from jaxtyping import Array, Float
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
 from ._constants import HORIZON_TOLERANCE
-from ._fusion import computed_once, materialize
+from ._fusion import computed_once
 from ._node_sums import band_sums
 from ._numerics import dot3, float_array, safe_sqrt
 from ._sky import multiple_scattering_at, solve_multiple_scattering
@@ -188,34 +188,23 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
     """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions.
 
-    The per-pixel indices, weights and phase values are materialised (``_fusion.materialize``)
-    before the gathers (two, of two neighbouring entries each): fused into them, XLA on CPU
-    recomputed them per gathered element (with the build: 4.29 against 8.42 ms for 512 x 512 RGB, ad hoc,
-    alternating in one process).
+    The per-pixel indices, weights and phase values, and the table's rows, are each computed into buffers of
+    their own (``_fusion.computed_once``) before the gathers (two, of two neighbouring entries each): fused
+    into them, XLA on CPU recomputed them per gathered element (with the build: 4.29 against 8.42 ms for
+    512 x 512 RGB, ad hoc, alternating in one process); copied into buffers through a conditional after they
+    were computed, they cost a copy each besides (6 of 0.1-0.3 ms in the profile; the build + lookup 4.5 ->
+    3.8 ms computed in place, ad hoc, alternating in one process).
     """
     view_dirs = jnp.asarray(view_dirs, table.a_r.dtype)
     batch = view_dirs.shape[:-1]
     v = view_dirs.reshape(-1, 3)
     nz, na, C = table.a_r.shape
-    e, _ = _sun_frame(table.sun_dir)
-    hx, hy, mu = v[:, 0], v[:, 1], v[:, 2]
-    hn2 = hx * hx + hy * hy
-    ok = hn2 > 1e-18
-    cphi = jnp.where(ok, (hx * e[0] + hy * e[1]) * jax.lax.rsqrt(jnp.where(ok, hn2, 1.0)), 1.0)
-    fu = jnp.sqrt(jnp.clip(mu, 0.0, 1.0)) * (nz - 1)
-    fc = (jnp.clip(cphi, -1.0, 1.0) + 1.0) * (0.5 * (na - 1))
-    iu = jnp.clip(jnp.floor(fu), 0, nz - 2)
-    ic = jnp.clip(jnp.floor(fc), 0, na - 2)
-    tu, tc = fu - iu, fc - ic
-    k = (iu * na + ic).astype(jnp.int32)
-    cos_t = jnp.clip(v @ table.sun_dir, -1.0, 1.0)
-    pr, pm = phase_values(cos_t, table.params, table.model)
-    above = mu >= -HORIZON_TOLERANCE
-    pr, pm = jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
-    # the table materialised too: built by elementwise ops (the quadratic in cos(phi)), it was fused into the
-    # gathers and recomputed per gathered element
-    both = jnp.concatenate([table.a_r, table.a_m], axis=-1).reshape(nz * na, 2 * C)
-    k, tu, tc, pr, pm, both = materialize((k, tu, tc, pr, pm, both), table.sun_dir[2])
+    k, tu, tc, pr, pm = computed_once(functools.partial(_lookup_terms, model=table.model, nz=nz, na=na),
+                                      (v, table.sun_dir, table.params), table.sun_dir[2])
+    # the table too: built by elementwise ops (the quadratic in cos(phi)), it was fused into the gathers and
+    # recomputed per gathered element
+    both = computed_once(lambda a_r, a_m: jnp.concatenate([a_r, a_m], axis=-1).reshape(nz * na, 2 * C),
+                         (table.a_r, table.a_m), table.sun_dir[2])
     pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
     lo, hi = pair(k), pair(k + na)
     g00, g01, g10, g11 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
@@ -225,6 +214,25 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     if table.ms_field is not None:
         out = out + multiple_scattering_at(v, table.sun_dir, table.ms_field, table.model)
     return out.reshape(batch + (C,))
+
+
+def _lookup_terms(v, sun_dir, params, *, model, nz: int, na: int):
+    """Per view of ``v`` (P, 3): the flat table index of its lower corner, its two bilinear weights (in
+    ``sqrt(mu)`` and ``cos(phi)``) and its two phase values (0 below the horizon)."""
+    e, _ = _sun_frame(sun_dir)
+    hx, hy, mu = v[:, 0], v[:, 1], v[:, 2]
+    hn2 = hx * hx + hy * hy
+    ok = hn2 > 1e-18
+    cphi = jnp.where(ok, (hx * e[0] + hy * e[1]) * jax.lax.rsqrt(jnp.where(ok, hn2, 1.0)), 1.0)
+    fu = jnp.sqrt(jnp.clip(mu, 0.0, 1.0)) * (nz - 1)
+    fc = (jnp.clip(cphi, -1.0, 1.0) + 1.0) * (0.5 * (na - 1))
+    iu = jnp.clip(jnp.floor(fu), 0, nz - 2)
+    ic = jnp.clip(jnp.floor(fc), 0, na - 2)
+    k = (iu * na + ic).astype(jnp.int32)
+    cos_t = jnp.clip(dot3(v, sun_dir), -1.0, 1.0)
+    pr, pm = phase_values(cos_t, params, model)
+    above = mu >= -HORIZON_TOLERANCE
+    return k, fu - iu, fc - ic, jnp.where(above, pr, 0.0), jnp.where(above, pm, 0.0)
 
 
 @functools.partial(jax.jit, static_argnames=("model", "n_zenith", "n_azimuth", "table_nodes"))

@@ -1,38 +1,12 @@
-"""atmos_jax._fusion: ``materialize`` is the identity and ``computed_once(fn, ...)`` is ``fn``, in value and
-derivatives, for every key, under jit and vmap."""
+"""atmos_jax._fusion: ``computed_once(fn, ...)`` is ``fn``, in value and derivatives, for every key, under jit
+and vmap, and its conditional survives a key that is a constant of the program."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from atmos_jax._fusion import computed_once, materialize
-
-
-def f(x, key):
-    y = materialize((jnp.sin(x) * x, jnp.sqrt(x)), key)
-    return y[0] * 2.0 + y[1]
-
-
-def g(x):
-    return jnp.sin(x) * x * 2.0 + jnp.sqrt(x)
-
-
-@pytest.mark.parametrize("key", [0.3, -1e308, np.nan, np.inf])
-def test_identity_for_every_key(key):
-    x = jnp.linspace(0.5, 2.0, 7)
-    np.testing.assert_allclose(jax.jit(f)(x, key), g(x), rtol=1e-12)
-    np.testing.assert_allclose(jax.grad(lambda x: jnp.sum(f(x, key)))(x), jax.grad(lambda x: jnp.sum(g(x)))(x),
-                               rtol=1e-12)
-
-
-def test_forward_mode_and_vmap():
-    x = jnp.linspace(0.5, 2.0, 5)
-    _, tangent = jax.jvp(lambda x: f(x, 1.0), (x,), (jnp.ones_like(x),))
-    np.testing.assert_allclose(tangent, jax.jvp(g, (x,), (jnp.ones_like(x),))[1], rtol=1e-12)
-    keys = jnp.array([0.0, jnp.nan, 2.0])
-    out = jax.vmap(f, in_axes=(None, 0))(x, keys)
-    np.testing.assert_allclose(out, jnp.broadcast_to(g(x), (3, 5)), rtol=1e-12)
+from atmos_jax._fusion import computed_once
 
 
 def h(x, key):
