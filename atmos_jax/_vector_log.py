@@ -72,7 +72,8 @@ def _log_float64_differentiable(x):
 @_log_float64_differentiable.defjvp
 def _log_float64_jvp(primals, tangents):
     (x,), (t,) = primals, tangents
-    return _log_float64(x), t / x
+    # the primal through the differentiable function itself, so that derivatives of every order are right
+    return _log_float64_differentiable(x), t / x
 
 
 def vector_log(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:

@@ -56,6 +56,8 @@ def test_derivative_is_one_over_x_and_other_dtypes_use_jnp_log():
     np.testing.assert_allclose(grad, 1.0 / np.asarray(x), rtol=1e-15)
     jvp_out, jvp_t = jax.jvp(vector_log, (x,), (jnp.ones_like(x),))  # forward mode, as the fits' Jacobians
     np.testing.assert_allclose(np.asarray(jvp_t), 1.0 / np.asarray(x), rtol=1e-15)
+    second = np.asarray(jax.vmap(jax.grad(jax.grad(vector_log)))(x[1:5]))  # the Hessians of log-likelihoods
+    np.testing.assert_allclose(second, -1.0 / np.asarray(x[1:5]) ** 2, rtol=1e-14)
     x32 = jnp.asarray([1e-3, 0.7, 3.0], jnp.float32)
     assert vector_log(x32).dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(jax.jit(vector_log)(x32)), np.asarray(jax.jit(jnp.log)(x32)))
