@@ -47,7 +47,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_result": ("FitResult", "ImageFit", "Posterior"),
     "_posterior": ("chain_shape", "ensemble_size", "SamplingInterrupted"),
     "_sampling": ("sample_posterior",),
-    "_scene": ("Scene", "load_scene"),
+    "_scene": ("load_scene",),
+    "_scene_record": ("Scene",),
     "_solar_position": ("day_of_year", "solar_position"),
     "_ssa": ("apply_ssa",),
     "_batch": ("fit_many",),
@@ -100,7 +101,8 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from ._result import FitResult, ImageFit, Posterior  # noqa: F401
     from ._posterior import SamplingInterrupted, chain_shape, ensemble_size  # noqa: F401
     from ._sampling import sample_posterior  # noqa: F401
-    from ._scene import Scene, load_scene  # noqa: F401
+    from ._scene import load_scene  # noqa: F401
+    from ._scene_record import Scene  # noqa: F401
     from ._solar_position import day_of_year, solar_position  # noqa: F401
     from ._ssa import apply_ssa  # noqa: F401
     from ._batch import fit_many  # noqa: F401

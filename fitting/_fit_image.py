@@ -35,7 +35,8 @@ from ._observation import DEFAULT_MAX_PIXELS, DEFAULT_SUN_CONE_DEG, NoiseModel, 
 from ._parameters import parse_free
 from ._photo_calibration import photo_channel_scale
 from ._result import FitResult, ImageFit
-from ._scene import Scene, load_scene
+from ._scene import load_scene
+from ._scene_record import Scene
 from ._sky_frames import read_sky_frame
 from ._ssa import apply_ssa
 
@@ -80,7 +81,7 @@ class ImageInputs:
 
     Attributes:
         image: the :class:`~fitting._io_image.SkyImage` (read once).
-        scene: the :class:`~fitting._scene.Scene`; camera: its ``atmos_jax`` camera (image-sized).
+        scene: the :class:`~fitting._scene_record.Scene`; camera: its ``atmos_jax`` camera (image-sized).
         sun_dir: (3,) unit vector toward the sun.
         usable: (H, W) pixels inside the mask, finite and not saturated.
         inputs: {file: sha256} of the image and mask files (provenance).

@@ -25,7 +25,8 @@ from ._observation import DEFAULT_SUN_CONE_DEG, NoiseModel, check_observation, s
 from ._parameters import parse_free
 from ._radiance_units import fractional_day_of_year, unit_scale
 from ._result import FitResult
-from ._scene import Scene, load_scene
+from ._scene import load_scene
+from ._scene_record import Scene
 from ._ssa import apply_ssa
 
 __all__ = ["fit_spectra", "DEFAULT_MS_ABSOLUTE"]

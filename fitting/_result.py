@@ -66,7 +66,7 @@ class ImageFit:
         pixels: (H, W, 3) the observed linear values.
         camera: the ``atmos_jax`` camera of the scene; sun_dir: (3,) unit vector toward the sun.
         sky: (H, W) pixels the camera sees above the horizon.
-        scene: the :class:`~fitting._scene.Scene` used.
+        scene: the :class:`~fitting._scene_record.Scene` used.
     """
 
     path: pathlib.Path | None
