@@ -15,10 +15,18 @@ from ._numerics import sum_leading
 
 __all__ = ["band_sums", "band_sums_buffered"]
 
+#: the optical depth at which the transmittance's exponent is clamped (``exp(-80)`` ~ 2e-35)
+_TAU_CLAMP = 80.0
+
 
 def _transmittance(ext_r, ext_m, tau_r, tau_m):
     tau = ext_r[None, :, None] * tau_r[:, None, :] + ext_m[None, :, None] * tau_m[:, None, :]  # (n, B, P)
-    return tau, jnp.exp(-jnp.minimum(tau, 80.0))
+    return tau, jnp.exp(-jnp.minimum(tau, _TAU_CLAMP))
+
+
+def _unclamped(ext_r, ext_m, tau_r, tau_m):
+    """(n, B, P) where the exponent is below the clamp: there, and only there, ``T`` depends on ``tau``."""
+    return _transmittance(ext_r, ext_m, tau_r, tau_m)[0] < _TAU_CLAMP
 
 
 @jax.custom_jvp
@@ -48,7 +56,7 @@ def _is_zero(t):
 def _sums_and_moments(ext_r, ext_m, wr, wm, tau_r, tau_m, trans, *columns):
     """The node sums ``(sum_n wr T, sum_n wm T)`` and, per (n, P) column ``tau_i`` of ``columns``, the moments
     ``(sum_n wr T tau_i, sum_n wm T tau_i)`` (``tau_i`` taken as 0 where the exponent is clamped)."""
-    live = _transmittance(ext_r, ext_m, tau_r, tau_m)[0] < 80.0
+    live = _unclamped(ext_r, ext_m, tau_r, tau_m)
     wr_t, wm_t = wr[:, None, :] * trans, wm[:, None, :] * trans
     moments = []
     for tau_i in columns:
@@ -88,7 +96,7 @@ def _node_sums_jvp(primals, tangents, key=None):
             d_tau = d_tau + ext_r[None, :, None] * d_tr[:, None, :]
         if not _is_zero(d_tm):
             d_tau = d_tau + ext_m[None, :, None] * d_tm[:, None, :]
-        d_tau = jnp.where(_transmittance(ext_r, ext_m, tau_r, tau_m)[0] < 80.0, d_tau, 0.0) * trans
+        d_tau = jnp.where(_unclamped(ext_r, ext_m, tau_r, tau_m), d_tau, 0.0) * trans
         t_r = t_r - sum_leading(wr[:, None, :] * d_tau)
         t_m = t_m - sum_leading(wm[:, None, :] * d_tau)
     return out, (t_r, t_m)

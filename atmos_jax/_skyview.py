@@ -43,6 +43,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._band_optics import band_coefficients, band_wavelengths_m, ozone_air_mass, ozone_tau, phase_values, solar_factor
+from ._bilinear import bilinear_lookup
 from ._constants import HORIZON_TOLERANCE
 from ._fusion import computed_once
 from ._node_sums import band_sums
@@ -205,11 +206,7 @@ def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> F
     # recomputed per gathered element
     both = computed_once(lambda a_r, a_m: jnp.concatenate([a_r, a_m], axis=-1).reshape(nz * na, 2 * C),
                          (table.a_r, table.a_m), table.sun_dir[2])
-    pair = jax.vmap(lambda i: jax.lax.dynamic_slice(both, (i, jnp.zeros_like(i)), (2, 2 * C)))  # entries i and i + 1
-    lo, hi = pair(k), pair(k + na)
-    g00, g01, g10, g11 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
-    tu, tc = tu[:, None], tc[:, None]
-    a = (g00 * (1 - tc) + g01 * tc) * (1 - tu) + (g10 * (1 - tc) + g11 * tc) * tu
+    a = bilinear_lookup(both, k, na, tu[:, None], tc[:, None])
     out = pr[:, None] * a[:, :C] + pm[:, None] * a[:, C:]
     if table.ms_field is not None:
         out = out + multiple_scattering_at(v, table.sun_dir, table.ms_field, table.model)

@@ -14,11 +14,11 @@ factor is ~1 for optically thick paths.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._bilinear import bilinear_lookup
 from ._fusion import computed_once
 from ._numerics import arcsin_unit
 from ._sos_tables import SOSConfig, sos_tables
@@ -82,8 +82,5 @@ def field_at_views(modes: Float[Array, "B M O"], tau_total: Float[Array, " B"], 
     table = computed_once(table_of, (modes, tau_total), tau_total[0])
     k, fe, fa = computed_once(corners, (mu_v, cos_raz), jnp.sum(mu_v[:1]))
     f_view = computed_once(view_factor, (tau_total, mu_v), tau_total[0])
-    fe, fa = fe[:, None], fa[:, None]
-    pair = jax.vmap(lambda i: jax.lax.dynamic_slice(table, (i, jnp.zeros_like(i)), (2, n_bands)))  # i and i + 1
-    lo, hi = pair(k), pair(k + N_AZIMUTH)
-    val = (lo[:, 0] * (1.0 - fa) + lo[:, 1] * fa) * (1.0 - fe) + (hi[:, 0] * (1.0 - fa) + hi[:, 1] * fa) * fe
+    val = bilinear_lookup(table, k, N_AZIMUTH, fe[:, None], fa[:, None])
     return jnp.maximum(val * f_view, 0.0)
