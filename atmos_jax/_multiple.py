@@ -14,6 +14,8 @@ here, with zero derivative outside).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -62,6 +64,7 @@ def _beam_air_mass(mu_sun, z, h, geometry: str):
     return chapman_function((EARTH_RADIUS_M + z) / h, jnp.maximum(mu_sun, 0.0))
 
 
+@functools.partial(jax.jit, static_argnames=("model",))
 def multiple_scattering_radiance(
     mu_view: Float[Array, " P"],
     cos_theta: Float[Array, " P"],
@@ -70,7 +73,8 @@ def multiple_scattering_radiance(
     model,
     wavelength_m: Float[Array, " B"],
 ) -> Float[Array, "P B"]:
-    """Multiple-scattered (orders >= 2, plus ground-reflected) sky radiance for ``Model.multiple_scattering``.
+    """Multiple-scattered (orders >= 2, plus ground-reflected) sky radiance for ``Model.multiple_scattering``
+    (compiled, ``jax.jit`` with the model static).
 
     Args:
         mu_view: view zenith cosines; cos_theta: scattering cosines (``view . sun``);

@@ -5,9 +5,16 @@ integrator (view-ray quadrature, eqs. 13-14, or the closed form of eq. 15's
 constant-density layers), applies ozone absorption and adds the
 multiple-scattering term; ``sky_radiance`` / ``sky_radiance_scans`` map the
 band spectra to the output channels; ``transmittance`` is the direct beam.
+
+Each entry point is compiled (``jax.jit``, the ``Model`` static). Called eagerly, the model ran its
+thousands of operations one by one: for the default model at two directions in float64 (ad hoc), 5.8 s
+for the first call and 2.4 s for each later one, against 1.9 s and then 1.1 ms compiled. Inside a
+caller's ``jit``, ``grad`` or ``vmap``, the entry is traced into the caller's program as before.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -26,7 +33,11 @@ from ._params import Params
 __all__ = ["sky_radiance", "sky_radiance_scans", "multiple_scattering_scans", "sky_spectral_radiance", "transmittance",
            "solve_multiple_scattering", "multiple_scattering_at"]
 
+#: an entry point compiled with its ``Model`` static (see the module docstring)
+_compiled = functools.partial(jax.jit, static_argnames=("model",))
 
+
+@_compiled
 def sky_spectral_radiance(
     view_dirs: Float[ArrayLike, "... 3"],
     sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
@@ -97,6 +108,7 @@ def sky_spectral_radiance(
     return out.reshape(batch + (wavelength_m.shape[0],))
 
 
+@_compiled
 def sky_radiance(
     view_dirs: Float[ArrayLike, "... 3"],
     sun_dir: Float[ArrayLike, "3"] | Float[ArrayLike, "... 3"],
@@ -139,6 +151,7 @@ def to_channels(spec, model: Model):
     return spec @ jnp.asarray(weights.T, spec.dtype)
 
 
+@_compiled
 def sky_radiance_scans(
     view_dirs: Float[ArrayLike, "P 3"],
     sun_dirs: Float[ArrayLike, "U 3"],
@@ -171,6 +184,7 @@ def sky_radiance_scans(
     return out
 
 
+@_compiled
 def multiple_scattering_scans(
     view_dirs: Float[ArrayLike, "P 3"],
     sun_dirs: Float[ArrayLike, "U 3"],
@@ -208,6 +222,7 @@ def multiple_scattering_scans(
     return to_channels(ms[jnp.asarray(sun_index), jnp.arange(v.shape[0])], model)
 
 
+@_compiled
 def solve_multiple_scattering(sun_dir: Float[ArrayLike, "3"], params: Params, model: Model) -> MultipleScatteringField:
     """The multiple-scattering field of one sun, solved once (``atmos_jax._multiple``'s SOS), to evaluate at
     any number of view directions with :func:`multiple_scattering_at` (what chunked renders do: one
@@ -217,6 +232,7 @@ def solve_multiple_scattering(sun_dir: Float[ArrayLike, "3"], params: Params, mo
     return multiple_scattering_field(sun_dir[2], params.astype(sun_dir.dtype), model, wavelength_m)
 
 
+@_compiled
 def multiple_scattering_at(view_dirs: Float[ArrayLike, "P 3"], sun_dir: Float[ArrayLike, "3"],
                            field: MultipleScatteringField, model: Model) -> Float[Array, "P C"]:
     """The multiple-scattered sky of ``field`` (:func:`solve_multiple_scattering` for ``sun_dir``) at
@@ -228,6 +244,7 @@ def multiple_scattering_at(view_dirs: Float[ArrayLike, "P 3"], sun_dir: Float[Ar
     return to_channels(multiple_scattering_from_field(field, v[:, 2], cos_t, model).astype(v.dtype), model)
 
 
+@_compiled
 def transmittance(
     sun_dir: Float[ArrayLike, "3"], params: Params, model: Model = Model()
 ) -> Float[Array, " C"]:

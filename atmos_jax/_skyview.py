@@ -148,9 +148,11 @@ def _row_coefficients(mu_v, sun_dir, params, model, n_points: int):
     return computed_once(combine, (both,), sun_dir[2])
 
 
+@functools.partial(jax.jit, static_argnames=("model", "n_zenith", "n_azimuth", "table_nodes", "n_points"))
 def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int = 64,
                   table_nodes: int | None = 16, n_points: int = ROW_POINTS) -> SkyViewTable:
-    """Tabulate ``A_R``, ``A_M`` for ``sun_dir`` and ``params`` (jit-able; differentiable).
+    """Tabulate ``A_R``, ``A_M`` for ``sun_dir`` and ``params`` (compiled, ``jax.jit`` with the model and the
+    sizes static; differentiable).
 
     Each of the ``n_zenith`` rows is computed at ``n_points`` Chebyshev points of ``cos(phi)`` (as
     :func:`render_rows`: the ``A`` are smooth in ``cos(phi)``) and its ``n_azimuth`` columns are the
@@ -186,8 +188,10 @@ def build_skyview(sun_dir, params, model, *, n_zenith: int = 256, n_azimuth: int
     return SkyViewTable(acc[..., :C], acc[..., C:], sun_dir, params, model, ms_field)
 
 
+@jax.jit
 def skyview_radiance(table: SkyViewTable, view_dirs: Float[Array, "... 3"]) -> Float[Array, "... C"]:
-    """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions.
+    """Radiance from the table: bilinear ``A`` in (sqrt(mu), cos(phi)), exact phase functions (compiled,
+    ``jax.jit``; the table's model is a static field).
 
     The per-pixel indices, weights and phase values, and the table's rows, are each computed into buffers of
     their own (``_fusion.computed_once``) before the gathers (two, of two neighbouring entries each): fused

@@ -79,6 +79,7 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -244,6 +245,7 @@ def _layer_optics(tau_r, tau_a, ssa_a, chi_a, gamma, cfg: SOSConfig):
     return dtau, Y, a_scaled
 
 
+@functools.partial(jax.jit, static_argnames=("config", "polarization"))
 def diffuse_radiance_layered(
     tau_r: Float[ArrayLike, "B n"],
     tau_a: Float[ArrayLike, "B n"],
@@ -259,7 +261,8 @@ def diffuse_radiance_layered(
     airmass_a: Float[ArrayLike, "B n1"] | None = None,
     polarization: str = "none",
 ) -> Float[Array, "P B"]:
-    """Orders >= 2 (and all ground-reflected) downward diffuse radiance at the ground, 1/sr per unit normal irradiance.
+    """Orders >= 2 (and all ground-reflected) downward diffuse radiance at the ground, 1/sr per unit normal irradiance
+    (compiled, ``jax.jit`` with ``config`` and ``polarization`` static).
 
     Args:
         tau_r, tau_a: Rayleigh and aerosol extinction optical depth per layer (top first).
@@ -351,6 +354,7 @@ def diffuse_radiance_from_field(field: DiffuseField, mu_v: Float[ArrayLike, " P"
     return jnp.where((mu_v >= -1e-6)[:, None], out, 0.0)
 
 
+@functools.partial(jax.jit, static_argnames=("config", "polarization"))
 def diffuse_radiance_homogeneous(
     tau: Float[ArrayLike, ""],
     mu0: Float[ArrayLike, ""],
@@ -362,7 +366,8 @@ def diffuse_radiance_homogeneous(
     rayleigh_gamma: Float[ArrayLike, ""] = 0.0,
     polarization: str = "none",
 ) -> tuple[Float[Array, " P"], Float[Array, " P"]]:
-    """Sky radiance under one homogeneous plane-parallel Rayleigh layer (Coulson et al. 1960 setting).
+    """Sky radiance under one homogeneous plane-parallel Rayleigh layer (Coulson et al. 1960 setting; compiled,
+    ``jax.jit`` with ``config`` and ``polarization`` static).
 
     Args:
         tau: layer optical depth; mu0: sun zenith cosine (> 0); mu_v: view zenith cosines;
