@@ -17,6 +17,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._constants import ATMOSPHERE_HEIGHT_M, EARTH_RADIUS_M, PLANE_PARALLEL_MU_MIN
+from ._fusion import computed_once
 from ._geometry import altitude_from_radius, ray_length_to_top
 from ._numerics import log_one_minus, safe_sqrt
 from ._optical import chapman_from_p, chapman_function, gauss_legendre_unit, optical_length_to_top_quadrature
@@ -143,7 +144,7 @@ def view_ray_terms(
     # and the product is exp(-k_sun) exp(-(k_view - k_sun) q): the map is exact
     # for T = exp(-k q) with k = k_view - k_sun (k_* for the least extinguished
     # band; with a low sun the far part of a ray is brighter than k_view alone says).
-    k_view = cluster_extinction * L * a + aerosol_extinction * L_m
+    # k_view = cluster_extinction L a + aerosol_extinction L_m
     if spherical:
         mu_sun_c = jnp.maximum(jnp.asarray(mu_sun, dtype), 0.0)
         sun_r = H * chapman_function(R / H, mu_sun_c)
@@ -151,13 +152,23 @@ def view_ray_terms(
     else:
         mu_sun_c = jnp.maximum(jnp.asarray(mu_sun, dtype), PLANE_PARALLEL_MU_MIN)
         sun_r, sun_m = H / mu_sun_c, aerosol_height / mu_sun_c
-    k_sun = cluster_extinction * sun_r + aerosol_extinction * sun_m
+    # k_sun = cluster_extinction sun_r + aerosol_extinction sun_m
     # k is kept >= 1e-6 (where the map is the identity to 1e-6; selects on broadcast
     # operands do not vectorise on CPU, so no branch): a k_sun above k_view does not push
     # nodes up the ray. Measured (benchmarks.bench_forward errors, turbidity 2-6, sun
     # zenith 50/85 deg): 8 nodes 0.17-0.44 % max error (0.19-2.1 % with k = k_view); a
     # negative k helps only marginally and costs the aerosol layer at 4-6 nodes.
-    k = jnp.maximum(k_view - k_sun, 1e-6)
+    #
+    # k_view - k_sun is formed per species, from the differences of the path lengths (as the difference
+    # of the two sums it cancelled catastrophically for a view at the sun under an opaque aerosol: sums
+    # of 1e5 whose ulp is 0.008), into a buffer of its own (``computed_once``; XLA on CPU drops
+    # optimization barriers before fusing): b and q_scale must see the same k (q = -log(1 - x b) a / k
+    # < a needs b = 1 - exp(-k)). XLA had computed k in the two consumers' fusions with different
+    # contractions, 2e-3 in one and the 1e-6 floor in the other, for a view at the sun: q passed 1 and
+    # the second map's log gave NaN (float32, LLVM's optimizations off).
+    k = computed_once(lambda k_r, l_r, k_m, l_m: jnp.maximum(k_r * l_r + k_m * l_m, 1e-6),
+                      (cluster_extinction, L * a - sun_r, aerosol_extinction, L_m - sun_m),
+                      jnp.ravel(mu_sun_c)[0])
     b = -jnp.expm1(-k)
     q_scale = a / k  # per ray; the per-node divisions of the maps are merged (divisions dominate the CPU cost)
     return ViewRayTerms(mu, L, S, b, q_scale, q_scale * b * L)
