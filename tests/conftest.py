@@ -4,6 +4,8 @@ derandomized hypothesis.
 * float64: the fitting package refuses float32 (``require_float64``) and the gradient checks need it,
   so the whole suite runs with ``jax_enable_x64``. The default user path (float32) is tested in a
   fresh interpreter by ``tests/atmos_jax/test_float32_path.py``.
+* compiler: the suite's programs are compiled without LLVM's optimizations (``TEST_XLA_FLAG``): most of
+  its time is XLA compiling, and it checks values, not speed.
 * hypothesis: the ``atmos-ci`` profile (loaded by default; ``HYPOTHESIS_PROFILE=dev`` for random
   exploration) is derandomized -- the same examples on every run and machine, so a failure is
   reproducible and a pass means the same thing everywhere -- with no example database and no
@@ -13,7 +15,15 @@ derandomized hypothesis.
 import os
 import pathlib
 
-import jax
+#: the suite's programs compiled without LLVM's optimizations: the suite checks values, not speed, and
+#: compiling is most of its time (the optimizations change no value beyond rounding; the default
+#: flags are tested by ``tests/atmos_jax/test_float32_path.py``, which runs the user's path in a fresh
+#: interpreter without them). Set before JAX creates its backend; a flag the caller set is kept.
+TEST_XLA_FLAG = "--xla_backend_optimization_level=0"
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAG}".strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

@@ -1,7 +1,8 @@
 """The default user path runs in float32: no x64 flag, default ``Model()`` and ``Params()``.
 
 The test suite enables float64 (tests/conftest.py), so the float32 run happens in a fresh interpreter
-with ``JAX_ENABLE_X64`` removed from its environment; this process computes the float64 reference.
+with ``JAX_ENABLE_X64`` removed from its environment, and with the compiler's default optimizations
+(the suite turns LLVM's off, ``tests/conftest.py``); this process computes the float64 reference.
 Checked: dtype float32, finite, non-negative, and agreement with float64 to 1e-4 relative (plus an
 absolute floor of 1e-6 of the image's maximum for the darkest pixels). Measured on CPU: at most
 4e-6 relative (image and sky_radiance), so the tolerance has a 25x margin.
@@ -17,6 +18,7 @@ import jax
 import numpy as np
 
 import atmos_jax as aj
+from tests.conftest import TEST_XLA_FLAG
 
 RTOL = 1e-4
 ATOL_OF_MAX = 1e-6
@@ -57,6 +59,9 @@ def test_default_path_is_float32_and_matches_float64(tmp_path):
     out = tmp_path / "f32.npz"
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_ENABLE_X64")}
     env["JAX_PLATFORMS"] = env.get("JAX_PLATFORMS", "cpu")
+    # the user's compiler settings: without the suite's LLVM-optimizations-off flag (tests/conftest.py)
+    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "").replace(TEST_XLA_FLAG, "").strip()
+    assert "xla_backend_optimization_level" not in env["XLA_FLAGS"]
     arg = json.dumps([*SUN, ZENITH_DEG, AZIMUTH_DEG, str(out)])
     proc = subprocess.run([sys.executable, "-c", SCRIPT, arg], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
