@@ -16,9 +16,10 @@ import os
 import pathlib
 
 #: the suite's programs compiled without LLVM's optimizations: the suite checks values, not speed, and
-#: compiling is most of its time (the optimizations change no value beyond rounding; the default
-#: flags are tested by ``tests/atmos_jax/test_float32_path.py``, which runs the user's path in a fresh
-#: interpreter without them). Set before JAX creates its backend; a flag the caller set is kept.
+#: compiling is most of its time. The optimizations change values by rounding (their contractions), so
+#: a result that holds only for one rounding fails here (the view nodes' k, atmos_jax._view_nodes); the
+#: default flags are tested by ``tests/atmos_jax/test_float32_path.py``, which runs the user's path in a
+#: fresh interpreter without them. Set before JAX creates its backend; a level the caller set is kept.
 TEST_XLA_FLAG = "--xla_backend_optimization_level=0"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAG}".strip()

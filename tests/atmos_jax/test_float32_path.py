@@ -59,8 +59,10 @@ def test_default_path_is_float32_and_matches_float64(tmp_path):
     out = tmp_path / "f32.npz"
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_ENABLE_X64")}
     env["JAX_PLATFORMS"] = env.get("JAX_PLATFORMS", "cpu")
-    # the user's compiler settings: without the suite's LLVM-optimizations-off flag (tests/conftest.py)
-    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "").replace(TEST_XLA_FLAG, "").strip()
+    # the user's compiler settings: without the suite's optimization level (tests/conftest.py), or one the
+    # caller set for the suite
+    level = TEST_XLA_FLAG.split("=")[0]
+    env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split() if not f.startswith(level))
     assert "xla_backend_optimization_level" not in env["XLA_FLAGS"]
     arg = json.dumps([*SUN, ZENITH_DEG, AZIMUTH_DEG, str(out)])
     proc = subprocess.run([sys.executable, "-c", SCRIPT, arg], env=env, capture_output=True, text=True, timeout=600)
