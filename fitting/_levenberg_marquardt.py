@@ -26,10 +26,10 @@ length gains more in the linear model. Below 1e-6 the point is stationary to 1e-
 standard errors (the decrement is the squared Mahalanobis length of the step), whatever
 the parameters' coordinates, and the loss can no longer tell further steps from
 rounding. The undamped step is used, not the damped proposal, so that steps shortened by
-a grown damping (a curved valley, far from the optimum) never stop the solve. The test
-materialises the (M, n) Jacobian and solves it by QR: a small cost when the residual comes
-through :func:`fitting.dense_jacobian` (the Jacobian is then stored), a tangent pass of the
-model per step otherwise. ``stall_chi2`` is in chi^2, so the residuals must be whitened (as
+a grown damping (a curved valley, far from the optimum) never stop the solve. The decrement
+is ``|Q^T r|^2`` from the QR factorisation of the accepted point's Jacobian that the descent
+(:class:`~fitting._damped_descent.QRDampedNewtonDescent`) makes once per accepted point
+anyway: the test costs nothing more. ``stall_chi2`` is in chi^2, so the residuals must be whitened (as
 ``fitting``'s are); ``stall_chi2=0`` gives optimistix's own stopping rule.
 
 Example:
@@ -41,10 +41,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import jax
-import jax.numpy as jnp
-import lineax as lx
 import optimistix as optx
+
+from ._damped_descent import QRDampedNewtonDescent
 
 __all__ = ["LevenbergMarquardt", "STALL_CHI2"]
 
@@ -54,39 +53,32 @@ STALL_CHI2 = 1e-6
 
 class LevenbergMarquardt(optx.AbstractGaussNewton):
     """``optimistix.LevenbergMarquardt`` that also stops when the undamped Gauss-Newton step from the last accepted
-    point would gain less than ``stall_chi2`` in chi^2 (first order); see the module docstring."""
+    point would gain less than ``stall_chi2`` in chi^2 (first order); see the module docstring. Its descent,
+    :class:`~fitting._damped_descent.QRDampedNewtonDescent`, is optimistix's damped Newton step from one QR of
+    the Jacobian per accepted point."""
 
     rtol: float
     atol: float
     norm: Callable
-    descent: optx.DampedNewtonDescent
+    descent: QRDampedNewtonDescent
     search: optx.ClassicalTrustRegion
     verbose: Callable
     stall_chi2: float
 
     def __init__(self, rtol: float, atol: float, stall_chi2: float = STALL_CHI2, verbose: bool = False):
-        reference = optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=lx.QR(), verbose=verbose)
+        reference = optx.LevenbergMarquardt(rtol=rtol, atol=atol, verbose=verbose)
         self.rtol = rtol
         self.atol = atol
         self.norm = reference.norm
-        self.descent = reference.descent
+        self.descent = QRDampedNewtonDescent()
         self.search = reference.search
         self.verbose = reference.verbose
         self.stall_chi2 = float(stall_chi2)
 
     def terminate(self, fn, y, args, options, state, tags):
         done, result = super().terminate(fn, y, args, options, state, tags)
-
-        def gauss_newton_decrement(_):
-            # the undamped Gauss-Newton step at the last accepted point and the chi^2 it would gain there
-            # (first order): |J delta|^2 with J delta the projection of -r on J's column space
-            jac, r = state.f_info.jac, state.f_info.residual
-            neg_r = jax.tree_util.tree_map(lambda x: -x, r)
-            delta = lx.linear_solve(jac, neg_r, lx.QR(), throw=False).value
-            jd = jac.mv(delta)
-            return sum(jnp.sum(x * x) for x in jax.tree_util.tree_leaves(jd))
-
-        dtype = jax.tree_util.tree_leaves(state.f_info.residual)[0].dtype
+        # the undamped Gauss-Newton step at the last accepted point and the chi^2 it would gain there (first
+        # order): |J delta|^2 = |Q^T r|^2, from the descent's factorisation of that point's Jacobian
+        gain = QRDampedNewtonDescent.decrement(state.descent_state)
         check = state.num_accepted_steps > 0  # a point to test: after any later step, accepted or rejected
-        gain = jax.lax.cond(check, gauss_newton_decrement, lambda _: jnp.asarray(jnp.inf, dtype), None)
         return done | (check & (gain < self.stall_chi2)), result

@@ -75,9 +75,22 @@ def test_same_solve_as_the_plain_residual():
     np.testing.assert_allclose(np.asarray(ours.value), np.asarray(ref.value), rtol=1e-10)
 
 
+def _heavy_curve(theta, args):
+    """``_curve`` with a much longer tangent program (more multiplications per application of its derivative)."""
+    x = args[0]
+    out = _curve(theta, args)
+    for k in range(1, 9):
+        out = out + 0.01 * jnp.sin(k * theta[1] * x) * theta[0] * jnp.cos(theta[2] * x / k)
+    return out
+
+
+DENSE_HEAVY = dense_jacobian(_heavy_curve)
+
+
 def test_the_solver_program_holds_one_copy_of_the_tangent_model():
-    """The linear map the solver applies in several places (damped solve, trust region, stall test) is a product
-    with the stored matrix: the residual's tangent arithmetic (its multiplications) is not copied into each."""
+    """The linear map the solver applies in several places (damped solve, trust region) is a product with the
+    stored matrix: the residual's arithmetic enters the solver's program once, in its value-and-Jacobian pass.
+    Counted as the multiplications a longer residual adds to the program, against what it adds to one JVP."""
     args, theta0 = _problem()
     solver = LevenbergMarquardt(rtol=1e-10, atol=1e-10)
 
@@ -85,4 +98,12 @@ def test_the_solver_program_holds_one_copy_of_the_tangent_model():
         lowered = jax.jit(lambda t: optx.least_squares(fn, solver, t, args=args, throw=False).value).lower(theta0)
         return len(re.findall(r"stablehlo\.multiply ", lowered.as_text()))
 
-    assert multiplies(DENSE) < 0.6 * multiplies(_curve)
+    def jvp_multiplies(fn):
+        lowered = jax.jit(lambda t: jax.jvp(lambda s: fn(s, args), (t,), (t,))).lower(theta0)
+        return len(re.findall(r"stablehlo\.multiply ", lowered.as_text()))
+
+    one_pass = jvp_multiplies(_heavy_curve) - jvp_multiplies(_curve)
+    assert one_pass > 100
+    assert multiplies(DENSE_HEAVY) - multiplies(DENSE) <= one_pass
+    # the control: without the stored matrix the solver's program copies the tangent arithmetic
+    assert multiplies(_heavy_curve) - multiplies(_curve) > 1.3 * one_pass
