@@ -6,7 +6,9 @@ Same directions, same synthetic data (1 % Gaussian noise, fixed seed), same free
 the fitting package's coordinates (log AOD(550), v, g; c = AOD(550) / AOD per unit c(v, K)), same
 start (the package's default start: AOD(550) 0.15, v 3.5, g 0.7; truth: turbidity 3, v 4, g 0.76),
 pixels within 5 deg of the sun masked, float64 both; time to solution (JAX with and without its
-one-off compile) and relative error of AOD(550), v and g.
+one-off compile) and relative error of AOD(550), v and g. Times: medians of round-robin rounds in
+one process (the JAX fit, its residual's forward and value + Jacobian passes in 15 rounds, scipy's
+fit in the first 3).
 
 The JAX fit differentiates the quadrature with its view nodes frozen
 (``Model(differentiate_nodes=False)``, as ``fitting`` does): same residuals, a Jacobian
@@ -28,12 +30,14 @@ import scipy.optimize
 import atmos_jax as aj
 import fitting
 
-from . import hemisphere_dirs, numpy_reference, timed
+from . import hemisphere_dirs, numpy_reference
 
 FREE = ("aod550", "v", "g")
 MODEL = aj.Model(nodes=8)  # spherical, Chapman sun path, RGB (the data)
 FIT_MODEL = MODEL.replace(differentiate_nodes=False)  # the same values; frozen-node Jacobians
 NOISE = 0.01
+ROUNDS = 15  # round-robin timing rounds of the JAX fit and its floor's passes
+SCIPY_ROUNDS = 3  # of which the first also time scipy's fit (about 1 s each)
 START = (0.15, 3.5, 0.7)  # fitting.DEFAULT_START: AOD(550), v, g
 
 
@@ -77,17 +81,11 @@ def run(quick: bool = False) -> dict:
             sol = optx.least_squares(SOLVER_RESIDUAL, solver, t0, args=args, max_steps=200, throw=False)
             return sol.value, sol.stats["num_steps"]
 
+        th0 = jnp.asarray(theta0)
         t0 = time.perf_counter()
-        sol = fit(jnp.asarray(theta0), args)
+        sol = fit(th0, args)
         jax.block_until_ready(sol)
         jax_first = time.perf_counter() - t0
-        runs = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            sol = fit(jnp.asarray(theta0), args)
-            jax.block_until_ready(sol)
-            runs.append(time.perf_counter() - t0)
-        jax_time = float(np.median(runs))
         th_jax = np.asarray(sol[0])
         steps = int(sol[1])
         # the solve's floor: each step evaluates the residual and its Jacobian once (one forward-mode pass),
@@ -95,9 +93,6 @@ def run(quick: bool = False) -> dict:
         forward = jax.jit(residual)
         # (the JVP of the solver's residual: the value and the whole Jacobian in one pass, as a solver step)
         value_jac = jax.jit(lambda t, a: jax.jvp(lambda x: SOLVER_RESIDUAL(x, a), (t,), (jnp.ones_like(t),)))
-        th0 = jnp.asarray(theta0)
-        _, forward_s, _ = timed(lambda: forward(th0, args), repeats=9)
-        _, value_jac_s, _ = timed(lambda: value_jac(th0, args), repeats=9)
         K = float(truth.K)
 
         def fun(th):
@@ -106,9 +101,27 @@ def run(quick: bool = False) -> dict:
                                              nodes=MODEL.nodes, spherical=True)
             return ((m - data) / sigma).reshape(-1)
 
-        t0 = time.perf_counter()
-        res = scipy.optimize.least_squares(fun, theta0, jac="2-point", method="lm", xtol=1e-8, ftol=1e-8)
-        scipy_time = time.perf_counter() - t0
+        def scipy_fit():
+            return scipy.optimize.least_squares(fun, theta0, jac="2-point", method="lm", xtol=1e-8, ftol=1e-8)
+
+        # round-robin rounds in this process (the VM's speed drifts by up to 2x within a minute): the fit, its
+        # floor's two passes and, in the first SCIPY_ROUNDS rounds, scipy's fit; medians of each
+        calls = dict(fit=lambda: fit(th0, args), forward=lambda: forward(th0, args),
+                     value_jac=lambda: value_jac(th0, args))
+        for call in calls.values():  # compile (the fit's is done) and warm up
+            jax.block_until_ready(call())
+        times = {name: [] for name in (*calls, "scipy")}
+        for k in range(ROUNDS):
+            for name, call in calls.items():
+                t0 = time.perf_counter()
+                jax.block_until_ready(call())
+                times[name].append(time.perf_counter() - t0)
+            if k < SCIPY_ROUNDS:
+                t0 = time.perf_counter()
+                res = scipy_fit()
+                times["scipy"].append(time.perf_counter() - t0)
+        jax_time, forward_s, value_jac_s, scipy_time = (float(np.median(times[k])) for k in
+                                                         ("fit", "forward", "value_jac", "scipy"))
 
     def values(th):
         return np.array([np.exp(th[0]), th[1], th[2]])
@@ -117,6 +130,7 @@ def run(quick: bool = False) -> dict:
     err_sp = np.abs(values(res.x) / theta_true - 1)
     out = dict(pixels=int(views_np.shape[0]), grid=f"{n}x{n}", channels=3, free=FREE, noise=NOISE, model=MODEL.describe(),
                truth=theta_true.tolist(), start=list(START), fit_model=FIT_MODEL.describe(),
+               rounds=dict(jax=ROUNDS, scipy=SCIPY_ROUNDS),
                jax=dict(time_s=jax_time, time_with_compile_s=jax_first, steps=steps, theta=values(th_jax).tolist(),
                         rel_error=err_jax.tolist(), cost=float(0.5 * np.sum(np.asarray(residual(
                             jnp.asarray(th_jax), args)) ** 2))),
