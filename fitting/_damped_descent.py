@@ -84,7 +84,8 @@ class QRDampedNewtonDescent(optx.AbstractDescent):
         return DampedFactorState(r_factor, r_aug[:n, n], state.y_like, tolerance)
 
     def step(self, step_size, state: DampedFactorState):
-        lm_param = _lm_parameter(step_size)
+        # in the parameters' dtype (the trust region's step size may be wider: float64 under x64 for float32 y)
+        lm_param = _lm_parameter(step_size).astype(state.r_factor.dtype)
         u, s, vt = jnp.linalg.svd(state.r_factor)
         kept = s > state.rank_tolerance  # the rest: zero directions of J to rounding (no step along them)
         coefficient = jnp.where(kept, s / jnp.where(kept, s * s + lm_param, 1), 0)

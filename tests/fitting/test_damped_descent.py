@@ -82,3 +82,17 @@ def test_a_pytree_of_parameters():
     best = np.linalg.lstsq(np.asarray(a), np.asarray(b), rcond=None)[0]
     d = np.asarray(a) @ (np.concatenate([sol.value["p"], sol.value["q"][None]]) - best)
     assert float(d @ d) < STALL_CHI2
+
+
+def test_float32_parameters_under_x64():
+    """float32 parameters and residuals while x64 is on (the trust region's step size is then float64): the
+    steps stay float32 and the solve reaches the optimum."""
+    rng = np.random.default_rng(7)
+    a = jnp.asarray(rng.standard_normal((80, 3)), jnp.float32)
+    b = jnp.asarray(rng.standard_normal(80), jnp.float32)
+    y0 = jnp.zeros(3, jnp.float32)
+    sol = optx.least_squares(lambda y, args: a @ y - b, LevenbergMarquardt(rtol=1e-5, atol=1e-5), y0, throw=False)
+    assert sol.result == optx.RESULTS.successful
+    assert sol.value.dtype == jnp.float32
+    best = np.linalg.lstsq(np.asarray(a, np.float64), np.asarray(b, np.float64), rcond=None)[0]
+    np.testing.assert_allclose(np.asarray(sol.value), best, rtol=1e-4, atol=1e-5)
