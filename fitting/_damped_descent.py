@@ -14,9 +14,9 @@ solution only through the triangular factor ``R`` of ``J = Q R`` and ``z = Q^T r
     (R^T R + lambda I) d = -R^T z,   d = -V diag(s / (s^2 + lambda)) U^T z,   R = U diag(s) V^T.
 
 :class:`QRDampedNewtonDescent` factorises ``[J | r]`` once when a point is accepted
-(``jnp.linalg.qr(..., mode="r")``: one Householder QR, no Q formed), keeps the (n, n)
-``R`` and the (n,) ``z``, and solves each step's damped system from the SVD of ``R``
-(tiny). The same step as optimistix's to rounding where ``J`` has full rank; where it has
+(``jnp.linalg.qr(..., mode="r")``: one Householder QR, no Q formed), takes the SVD
+of the (n, n) ``R`` (tiny) and keeps it with ``U^T z``: each step's damped system is then a
+few multiplications. The same step as optimistix's to rounding where ``J`` has full rank; where it has
 not (singular values of ``R`` within rounding of zero, numpy's ``lstsq`` rule), the step
 has no component along the null directions: the minimum-norm (pseudo-inverse) step at
 vanishing damping, instead of a division by a rounding error.
@@ -41,14 +41,14 @@ __all__ = ["QRDampedNewtonDescent", "DampedFactorState"]
 
 
 class DampedFactorState(eqx.Module):
-    """``R`` (n, n), upper triangular, and ``z = Q^T r`` (n,) of the last accepted point's ``J = Q R``;
-    ``y_like``: zeros in the structure of the parameters (the steps are returned in it)."""
+    """The last accepted point's ``J = Q R`` as the SVD ``R = U diag(s) V^T``: ``singular_values`` s (n,),
+    ``right_vectors`` V^T (n, n) and ``projected_residual`` U^T Q^T r (n,); ``y_like``: zeros in the structure of
+    the parameters (the steps are returned in it)."""
 
-    r_factor: Float[Array, "n n"]
+    singular_values: Float[Array, " n"]
+    right_vectors: Float[Array, "n n"]
     projected_residual: Float[Array, " n"]
     y_like: object
-    #: singular values of R at most this are taken as zero (numpy's ``lstsq`` rule: eps max(M, n) s_max)
-    rank_tolerance: Float[Array, ""]
 
 
 def _lm_parameter(step_size):
@@ -66,9 +66,8 @@ class QRDampedNewtonDescent(optx.AbstractDescent):
         del f_info_struct
         flat = ravel_pytree(y)[0]
         n = flat.size
-        y_like = jax.tree_util.tree_map(jnp.zeros_like, y)
-        return DampedFactorState(jnp.zeros((n, n), flat.dtype), jnp.zeros((n,), flat.dtype), y_like,
-                                 jnp.zeros((), flat.dtype))
+        return DampedFactorState(jnp.zeros((n,), flat.dtype), jnp.zeros((n, n), flat.dtype), jnp.zeros((n,), flat.dtype),
+                                 jax.tree_util.tree_map(jnp.zeros_like, y))
 
     def query(self, y, f_info, state) -> DampedFactorState:
         del y
@@ -76,20 +75,22 @@ class QRDampedNewtonDescent(optx.AbstractDescent):
         residual = ravel_pytree(f_info.residual)[0]
         m, n = jac.shape
         augmented = jnp.concatenate([jac, residual[:, None].astype(jac.dtype)], axis=1)
-        if augmented.shape[0] < n + 1:  # fewer residuals than n + 1: zero rows change no least squares
-            augmented = jnp.concatenate([augmented, jnp.zeros((n + 1 - augmented.shape[0], n + 1), jac.dtype)])
-        r_aug = jnp.linalg.qr(augmented, mode="r")[: n + 1]
-        r_factor = r_aug[:n, :n]
-        tolerance = jnp.finfo(jac.dtype).eps * max(m, n) * jnp.linalg.norm(r_factor, ord=2)
-        return DampedFactorState(r_factor, r_aug[:n, n], state.y_like, tolerance)
+        if m < n + 1:  # fewer residuals than n + 1: zero rows change no least squares
+            augmented = jnp.concatenate([augmented, jnp.zeros((n + 1 - m, n + 1), jac.dtype)])
+        r_aug = jnp.linalg.qr(augmented, mode="r")[: n + 1]  # [[R, z], [0, |r - Q z|]], z = Q^T r
+        u, s, vt = jnp.linalg.svd(r_aug[:n, :n])
+        # singular values within rounding of zero (numpy lstsq's rule, eps max(M, n) s_max): no step along them
+        s = jnp.where(s > jnp.finfo(jac.dtype).eps * max(m, n) * jnp.max(s), s, 0)
+        return DampedFactorState(s, vt, u.T @ r_aug[:n, n], state.y_like)
 
     def step(self, step_size, state: DampedFactorState):
         # in the parameters' dtype (the trust region's step size may be wider: float64 under x64 for float32 y)
-        lm_param = _lm_parameter(step_size).astype(state.r_factor.dtype)
-        u, s, vt = jnp.linalg.svd(state.r_factor)
-        kept = s > state.rank_tolerance  # the rest: zero directions of J to rounding (no step along them)
-        coefficient = jnp.where(kept, s / jnp.where(kept, s * s + lm_param, 1), 0)
-        delta = -(vt.T @ (coefficient * (u.T @ state.projected_residual)))
+        lm_param = _lm_parameter(step_size).astype(state.singular_values.dtype)
+        s = state.singular_values
+        kept = s > 0
+        safe = jnp.where(kept, s, 1)
+        coefficient = jnp.where(kept, 1 / (safe + lm_param / safe), 0)  # s / (s^2 + lambda), without s^2
+        delta = -(state.right_vectors.T @ (coefficient * state.projected_residual))
         # as optimistix's (lineax's QR reports success): a non-finite Jacobian gives a non-finite step, whose
         # loss the trust region rejects
         return ravel_pytree(state.y_like)[1](delta), optx.RESULTS.successful
@@ -97,6 +98,6 @@ class QRDampedNewtonDescent(optx.AbstractDescent):
     @staticmethod
     def decrement(state: DampedFactorState):
         """The chi^2 the undamped Gauss-Newton step from the state's point gains in the linear model:
-        ``|J d|^2 = |z|^2`` (in the residuals' units squared)."""
+        ``|J d|^2 = |z|^2 = |U^T z|^2`` (in the residuals' units squared)."""
         return jnp.sum(state.projected_residual**2)
 
