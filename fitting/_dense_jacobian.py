@@ -3,11 +3,11 @@
 ``optimistix``'s Gauss-Newton family (``LevenbergMarquardt``, ``Dogleg``,
 ``GaussNewton``) linearizes the residual with ``jax.linearize`` and hands the
 linear map to ``lineax``: the damped solve materialises it (a ``vmap`` of the
-linear map over the parameters), the trust region applies it once more, and
-the stall test of :class:`fitting.LevenbergMarquardt` materialises it again
-at every step. Each of those applications is a copy of the model's
-tangent program in the solver's XLA program (compiled once each) and a pass
-over every pixel at run time (run each time).
+linear map over the parameters; :class:`fitting.LevenbergMarquardt`'s descent
+once per accepted point) and the trust region applies it once more. Each of
+those applications is a copy of the model's tangent program in the solver's
+XLA program (compiled once each) and a pass over every pixel at run time (run
+each time).
 
 ``dense_jacobian(fn)`` returns ``fn`` with a custom JVP that computes the value
 and the whole (n, M) Jacobian in one forward-mode pass (``n`` tangents,
