@@ -96,3 +96,27 @@ def test_float32_parameters_under_x64():
     assert sol.value.dtype == jnp.float32
     best = np.linalg.lstsq(np.asarray(a, np.float64), np.asarray(b, np.float64), rcond=None)[0]
     np.testing.assert_allclose(np.asarray(sol.value), best, rtol=1e-4, atol=1e-5)
+
+
+def test_pytrees_of_several_leaves_take_optimistix_s_steps():
+    """Parameters and residuals each a pytree of several leaves of different sizes: the flattened Jacobian and
+    residual line up (the same steps as optimistix's descent, leaf by leaf)."""
+    rng = np.random.default_rng(8)
+    a = jnp.asarray(rng.standard_normal((30, 4)))
+    b = jnp.asarray(rng.standard_normal((30, 4)))
+
+    def fn(y):
+        x = jnp.concatenate([y["p"], y["q"].reshape(-1)])
+        return {"first": a[:12] @ x - 1.0, "second": jnp.sin(b[12:] @ x)}
+
+    y = {"p": jnp.asarray([0.1, -0.2]), "q": jnp.asarray([[0.3], [0.05]])}
+    residual, lin = jax.linearize(fn, y)
+    info = optx.FunctionInfo.ResidualJac(residual, lx.FunctionLinearOperator(lin, jax.eval_shape(lambda: y)))
+    ours, ref = QRDampedNewtonDescent(), optx.DampedNewtonDescent(linear_solver=lx.QR())
+    s_ours, s_ref = ours.query(y, info, ours.init(y, info)), ref.query(y, info, ref.init(y, info))
+    for h in (1e6, 0.5):
+        step, _ = ours.step(jnp.asarray(h), s_ours)
+        expected, _ = ref.step(jnp.asarray(h), s_ref)
+        for leaf, leaf_ref in zip(jax.tree_util.tree_leaves(step), jax.tree_util.tree_leaves(expected)):
+            assert leaf.shape == leaf_ref.shape
+            np.testing.assert_allclose(np.asarray(leaf), np.asarray(leaf_ref), rtol=1e-9, atol=1e-13)
