@@ -16,8 +16,9 @@ two more steps whose changes are all below its tolerance: steps that move the es
 1e-7 of a standard error, each a residual and a Jacobian (on ``benchmarks.bench_fitting``'s
 photo, 2 of 6 steps).
 
-:class:`LevenbergMarquardt` is optimistix's solver (same descent, trust region, Cauchy
-test) with one more way to stop: after any step, once a point has been accepted, when the
+:class:`LevenbergMarquardt` is optimistix's solver (the same damped steps, from one
+factorisation of the Jacobian per accepted point instead of one per step; the same trust
+region and Cauchy test) with one more way to stop: after any step, once a point has been accepted, when the
 Gauss-Newton decrement at the last accepted point is below ``stall_chi2``, the solve ends
 there with ``RESULTS.successful``. The decrement is the chi^2 (= 2 x loss) the UNDAMPED Gauss-Newton
 step would gain to first order, ``|J delta|^2`` with ``delta`` the least-squares solution

@@ -13,7 +13,8 @@ def _rosenbrock(y, args):
 
 
 def test_without_the_extra_stop_it_takes_optimistix_steps_exactly():
-    """stall_chi2=0: the same descent, trust region and Cauchy test as optimistix's LM, step for step."""
+    """stall_chi2=0: the same damped steps (to rounding), trust region and Cauchy test as optimistix's LM, step
+    for step (on Rosenbrock the iterates agree to the last bit)."""
     y0 = jnp.asarray([-1.2, 1.0])
     ref = optx.least_squares(_rosenbrock, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), y0, throw=False)
     ours = optx.least_squares(_rosenbrock, LevenbergMarquardt(rtol=1e-10, atol=1e-10, stall_chi2=0.0), y0, throw=False)
