@@ -1,5 +1,7 @@
 """The successive orders of scattering through a layered plane-parallel atmosphere: the Fourier modes of
-the orders >= 2 radiance that reach the ground (``atmos_jax._sos``'s method, its second to fourth items).
+the orders >= 2 radiance that reach the ground (``atmos_jax._sos``'s method: its third item, and the
+source-function integration of its fourth; the layers' delta-M optics stay in ``_sos``, the azimuth sum
+and the interpolation to views in ``atmos_jax._sos_views``).
 
 :func:`ground_diffuse_modes` integrates order 1 analytically through each layer for the attenuated
 beam, then iterates the orders (each one's level sources from the previous one's radiance, linear in
