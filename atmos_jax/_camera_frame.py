@@ -31,8 +31,12 @@ def guard_tiny(dtype) -> float:
 
 
 def safe_norm(vec: Float[Array, "... 3"]) -> Float[Array, "..."]:
-    """Euclidean norm along the last axis, with a finite gradient at zero (double-where)."""
-    sq = jnp.sum(vec * vec, axis=-1)
+    """Euclidean norm along the last axis, with a finite gradient at zero (double-where).
+
+    The squares are summed component by component: ``jnp.sum`` over a last axis of 3 became a library
+    reduction on CPU that XLA could not fuse with the rays' other arithmetic."""
+    x, y, z = vec[..., 0], vec[..., 1], vec[..., 2]
+    sq = x * x + y * y + z * z
     is_zero = sq <= guard_tiny(vec.dtype)
     return jnp.where(is_zero, 0.0, jnp.sqrt(jnp.where(is_zero, 1.0, sq)))
 
@@ -41,9 +45,10 @@ def normalize(vec: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
     """Unit vectors along the last axis; a zero vector maps to +z (finite gradients)."""
     norm = safe_norm(vec)
     is_zero = norm <= 0.0
-    unit = vec / jnp.where(is_zero, 1.0, norm)[..., None]
-    plus_z = jnp.zeros_like(vec).at[..., 2].set(1.0)
-    return jnp.where(is_zero[..., None], plus_z, unit)
+    safe = jnp.where(is_zero, 1.0, norm)
+    # component by component (a (..., 3) select against a +z array was a constant of the frame's size)
+    return jnp.stack([jnp.where(is_zero, 0.0, vec[..., 0] / safe), jnp.where(is_zero, 0.0, vec[..., 1] / safe),
+                      jnp.where(is_zero, 1.0, vec[..., 2] / safe)], axis=-1)
 
 
 def horizontal_unit(azimuth_rad: Float[Array, ""]) -> Float[Array, "3"]:
