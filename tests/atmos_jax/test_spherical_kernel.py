@@ -112,3 +112,48 @@ def test_band_sums_jvp_forward_equals_reverse_and_finite_differences(geometry, d
     fd = np.stack([(np.asarray(f(theta0.at[i].mul(1 + 1e-6))) - np.asarray(f(theta0.at[i].mul(1 - 1e-6))))
                    / (2e-6 * float(theta0[i])) for i in range(4)], -1)
     np.testing.assert_allclose(fwd / scale, fd / scale, atol=1e-6 if differentiate_nodes else 2e-3)
+
+
+def test_a_tile_below_the_horizon_is_skipped_with_the_same_values_and_gradient():
+    """Tiles of 12 views: the last holds only the 12 views below the horizon, and its conditional returns 0
+    without computing; values and gradient equal the one-tile evaluation."""
+    sun = jnp.asarray(aj.sun_direction(30.0, 200.0))
+    p = aj.Params.from_turbidity(4.0)
+    v = jnp.asarray(VIEWS)
+    assert (VIEWS[-12:, 2] < 0).all() and (VIEWS[:-12, 2] >= 0).all()
+    tiled, whole = np.asarray(_radiance(v, sun, p, tile=12)), np.asarray(_radiance(v, sun, p))
+    np.testing.assert_allclose(tiled, whole, rtol=1e-12, atol=0)
+    assert (tiled[-12:] == 0).all() and (tiled[:-12] > 0).all()
+    g_tiled = jax.grad(lambda q: _radiance(v, sun, q, tile=12).sum())(p)
+    g_whole = jax.grad(lambda q: _radiance(v, sun, q).sum())(p)
+    for name in ("c", "v", "g"):
+        np.testing.assert_allclose(float(getattr(g_tiled, name)), float(getattr(g_whole, name)), rtol=1e-10)
+    # the skip itself: the tile loop's body has a conditional on whether any of the tile's views is above the
+    # horizon (a reduce_or), one branch filling zeros, the other computing the tile
+    bodies = [e.params["jaxpr"].jaxpr for e in _eqns(jax.make_jaxpr(lambda q: _radiance(v, sun, q, tile=12))(p).jaxpr)
+              if e.primitive.name == "scan"]
+
+    def zeros_only(branch):
+        return {x.primitive.name for x in _eqns(branch.jaxpr)} <= {"broadcast_in_dim", "convert_element_type"}
+
+    def producers(var, body):  # the primitives var is computed from within the body, nearest first
+        for x in reversed(body.eqns):
+            if var in x.outvars:
+                return [x.primitive.name] + (producers(x.invars[0], body) if x.invars else [])
+        return []
+
+    skips = [e for body in bodies for e in body.eqns if e.primitive.name == "cond"
+             and "reduce_or" in producers(e.invars[0], body)
+             and sorted(map(zeros_only, e.params["branches"])) == [False, True]]
+    assert skips and len(skips) == len(bodies)  # each tile loop (the fitted and the exact sun path)
+
+
+def _eqns(jaxpr):
+    """Every equation of ``jaxpr`` and of the jaxprs nested in its equations' parameters."""
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, (tuple, list)) else (value,):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None:
+                    yield from _eqns(inner if hasattr(inner, "eqns") else inner.jaxpr)
