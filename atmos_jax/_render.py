@@ -261,8 +261,22 @@ def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
     (``lax.map``; a chunk with no seen pixel above the horizon skipped); the multiple-scattering field
     solved once for the block."""
     radiance_fn = _with_one_field(sky_radiance, sun_dir, params, model, True)
-    out = _chunked_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels, radiance_fn, True)
-    return jnp.where(seen[:, None], out, jnp.zeros_like(out))
+    lit = seen & (view_dirs[:, 2] >= -HORIZON_TOLERANCE)
+    slot = _lit_first(lit)
+    n_lit = jnp.sum(lit)
+    packed_lit = jnp.arange(lit.shape[0]) < n_lit
+    down = jnp.zeros_like(view_dirs).at[:, 2].set(-1.0)
+    packed = jnp.where(packed_lit[:, None], view_dirs.at[slot].set(view_dirs, unique_indices=True), down)
+    out = _chunked_radiance(packed, packed_lit, sun_dir, params, model, chunk_pixels, radiance_fn, True)[slot]
+    return jnp.where(lit[:, None], out, jnp.zeros_like(out))
+
+
+def _lit_first(lit):
+    """Each pixel's slot when the ``lit`` ones are packed first, in order, and the others after them, in order
+    (a permutation)."""
+    n_lit_before = jnp.cumsum(lit) - lit
+    index = jnp.arange(lit.shape[0])
+    return jnp.where(lit, n_lit_before, jnp.sum(lit) + index - n_lit_before)
 
 
 @eqx.filter_jit

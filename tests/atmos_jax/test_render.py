@@ -300,3 +300,25 @@ def test_threads_must_be_a_positive_integer():
         render_directions(jnp.array([[0.0, 0.0, 1.0]]), SUN, PARAMS, MODEL, radiance_fn=stand_in_sky, threads=0)
     with pytest.raises(ValueError, match="threads"):
         render(PinholeCamera(2, 2, 30.0), SUN, PARAMS, MODEL, radiance_fn=stand_in_sky, threads=1.5)
+
+
+def test_lit_pixels_are_packed_first_and_the_image_is_unchanged():
+    """A render computes its lit pixels (seen, above the horizon) packed first, in order, so that the
+    chunks and tiles after them are all dark and skipped; the image equals the directions' radiance."""
+    from atmos_jax import KannalaBrandtCamera, Model, Params, sun_direction
+    from atmos_jax._render import _lit_first
+
+    lit = jnp.array([False, True, True, False, True, False])
+    slot = np.asarray(_lit_first(lit))
+    assert slot[[1, 2, 4]].tolist() == [0, 1, 2] and slot[[0, 3, 5]].tolist() == [3, 4, 5]
+    # a fisheye tilted 45 deg down from the zenith: corners outside its circle, a third of it below the horizon
+    cam = KannalaBrandtCamera(64, 48, 15.0, 15.0, 32.0, 24.0, pitch_deg=45.0, theta_max_deg=90.0)
+    valid = np.asarray(cam.valid_mask())
+    dirs = cam.directions()
+    seen_lit = valid & (np.asarray(dirs)[..., 2] >= 0)
+    assert 0.3 < seen_lit.mean() < 0.7 and (valid & ~seen_lit).any()  # dark chunks once packed (of 512)
+    sun, p, model = sun_direction(50.0, 160.0), Params.from_turbidity(3.0), Model(nodes=4)
+    image = np.asarray(render(cam, sun, p, model, chunk_pixels=512))
+    ref = np.asarray(render_directions(dirs, sun, p, model)) * valid[..., None]
+    np.testing.assert_allclose(image, ref, rtol=1e-12, atol=1e-15)
+    assert (image[seen_lit] > 0).all() and (image[~seen_lit] == 0).all()
