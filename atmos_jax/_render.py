@@ -1,14 +1,18 @@
 """Rendering: chunked, jit-compiled sky radiance for a camera or a set of directions.
 
-Pixels are processed in fixed-size chunks with ``jax.lax.map`` so that peak
-memory is set by ``chunk_pixels`` rather than the image size: a 4096 x 2048
-panorama renders in 128 chunks of 65536 pixels. The pixel count is padded to a
-multiple of the chunk size and the result cropped. Directions are computed per
-chunk from pixel indices, so the full direction image is never held.
+Pixels are processed in chunks with ``jax.lax.map`` so that peak memory is
+set by ``chunk_pixels`` rather than the image size: a 4096 x 2048 panorama
+renders in 128 chunks of 65536 pixels. The chunks are the fewest of at most
+``chunk_pixels``, all of one size, the last padded (by less than one pixel per
+chunk) and the result cropped. Directions are computed per chunk from pixel
+indices, so the full direction image is never held.
 
 A chunk with no pixel above the horizon (and, for cameras, inside the image)
-is not computed (``lax.cond``; the model gives 0 there): an equirectangular
-panorama pays for its sky half only.
+is not computed (``lax.cond``; the model gives 0 there), nor is a tile of the
+default kernel with no view above the horizon: an equirectangular panorama
+pays for its sky half only. :func:`render` packs each block's lit pixels (seen
+and above the horizon) first, in order, so that the dark ones (a fisheye's
+corners, the ground in a tilted frame) fill whole chunks and tiles after them.
 
 On CPU, an image or direction set of at least ``MIN_PART_PIXELS`` pixels per
 core is rendered in parts, one per core, each called from a thread of its own:
@@ -58,11 +62,14 @@ __all__ = ["render", "render_directions"]
 
 DEFAULT_CHUNK_PIXELS = 65536
 def _chunk_layout(n_pixels: int, chunk_pixels: int) -> tuple[int, int]:
-    """(chunk size, number of chunks) covering ``n_pixels`` (chunk never larger than needed)."""
+    """(chunk size, number of chunks) covering ``n_pixels``: the fewest chunks of at most ``chunk_pixels``, all
+    of one size, so the padding is less than one pixel per chunk (65,537 directions were two chunks of 65,536,
+    half of them padding)."""
     if chunk_pixels < 1:
         raise ValueError(f"chunk_pixels must be a positive integer, got {chunk_pixels}")
-    chunk = min(int(chunk_pixels), max(int(n_pixels), 1))
-    return chunk, -(-max(int(n_pixels), 1) // chunk)
+    n = max(int(n_pixels), 1)
+    n_chunks = -(-n // int(chunk_pixels))
+    return -(-n // n_chunks), n_chunks
 
 
 def _map_chunks(fn, n_pixels: int, chunk_pixels: int):

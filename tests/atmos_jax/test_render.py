@@ -322,3 +322,14 @@ def test_lit_pixels_are_packed_first_and_the_image_is_unchanged():
     ref = np.asarray(render_directions(dirs, sun, p, model)) * valid[..., None]
     np.testing.assert_allclose(image, ref, rtol=1e-12, atol=1e-15)
     assert (image[seen_lit] > 0).all() and (image[~seen_lit] == 0).all()
+
+
+def test_chunks_are_the_fewest_of_one_size_with_less_than_a_pixel_each_of_padding():
+    from atmos_jax._render import _chunk_layout
+
+    assert _chunk_layout(65537, 65536) == (32769, 2)  # not two of 65,536, half of them padding
+    assert _chunk_layout(300, 64) == (60, 5) and _chunk_layout(131072, 65536) == (65536, 2)
+    for n in (1, 7, 2047, 2048, 2049, 16336, 102944):
+        for limit in (1, 64, 2048, 65536):
+            chunk, n_chunks = _chunk_layout(n, limit)
+            assert chunk <= limit and n_chunks == -(-n // limit) and 0 <= chunk * n_chunks - n < n_chunks
