@@ -184,12 +184,19 @@ def view_nodes_from_ray_terms(terms: ViewRayTerms, cos_theta: Float[Array, " P"]
     R = EARTH_RADIUS_M
     mu, L = terms.mu, terms.length
     ct = cos_theta[None, :]
-    xb = x * terms.b
-    # log(1 - y) as log_one_minus: the accuracy of log1p(-y) at the cost of a log (XLA's CPU log1p is
-    # about twice that)
-    q = -log_one_minus(xb) * terms.q_scale
-    s = -L * log_one_minus(q)
-    ws = w * terms.w_scale / ((1.0 - xb) * (1.0 - q))
+
+    # the nodes' positions and weights into buffers of their own (``computed_once``): fused into their consumers,
+    # the two logs behind ``s`` were recomputed in each consumer's loop (six of the float64 fit residual's node
+    # loops held one; its forward 14.2 -> 8.2 ms, the 512 x 512 float32 8-node frame 49.4 -> 43.0 ms, same
+    # values; ad hoc, alternating processes, AMD EPYC VM)
+    def positions(b, q_scale, w_scale, L):
+        xb = x * b
+        # log(1 - y) as log_one_minus: the accuracy of log1p(-y) at the cost of a log (XLA's CPU log1p is
+        # about twice that)
+        q = -log_one_minus(xb) * q_scale
+        return -L * log_one_minus(q), w * w_scale / ((1.0 - xb) * (1.0 - q))
+
+    s, ws = computed_once(positions, (terms.b, terms.q_scale, terms.w_scale, L), jnp.ravel(L)[0])
     sun_up = None
     if spherical:
         h = altitude_from_radius(R, mu, s, R)
