@@ -107,28 +107,23 @@ def erfcx(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
 
 #: Shepherd & Laframboise (1981) form of erfcx on [0, inf): with ``Y = (y - k) / (y + k)``,
 #: ``(1 + 2 y) erfcx(y)`` is a smooth function of ``Y`` on [-1, 1]. Monomial coefficients
-#: of least-squares fits (k = 2), shifted so ``Y = -1`` and ``Y = 1`` are exact (1 and
-#: 2/sqrt(pi)); relative error < 1.3e-7 (degree 10, float32) and < 1.2e-12 (degree 18, float64).
+#: of a least-squares fit (k = 2, degree 10), shifted so ``Y = -1`` and ``Y = 1`` are exact (1 and
+#: 2/sqrt(pi)); relative error < 1.3e-7 in float32 and float64. Float64 uses it too: the Chapman
+#: expansion it serves is itself 2e-4 from quadrature, and a degree-18 fit (1.2e-12) cost about
+#: 15 % of the float64 forward (the fit residual of ``benchmarks.bench_fitting``, ad hoc, alternating
+#: processes, AMD EPYC VM) to change its radiance by < 5e-7.
 _ERFCX_K = 2.0
-_ERFCX_POLY_F32 = (
+_ERFCX_POLY = (
     1.2769783814338864, -0.09276302450484816, -0.16603109582356063, 0.16403583952827525,
     -0.05421195688340811, -0.007942721366912774, 0.008689154502867686, 0.001043144075488855,
     -0.0013957003178542613, -0.00018365418424685405, 0.00016080063582505404,
-)
-_ERFCX_POLY_F64 = (
-    1.276978381552534, -0.09276382659630221, -0.16603039756820837, 0.16405128067339203,
-    -0.054220002533076794, -0.008034026973757963, 0.00872267336931782, 0.0012714407519137064,
-    -0.0014569384099225161, -0.0004548217089459979, 0.0002068186814039072, 0.0001524109835359521,
-    -2.4852446301880217e-06, -3.88915990195503e-05, -1.2253785054480017e-05, 6.5440635981105675e-06,
-    4.413892563011502e-06, -5.260466577547509e-07, -6.26407170115106e-07,
 )
 
 
 def _erfcx_series(Y):
     """``(1 + 2 y) erfcx(y)`` as a polynomial in ``Y = (y - 2) / (y + 2)`` (Horner)."""
-    coeffs = _ERFCX_POLY_F64 if Y.dtype == jnp.float64 else _ERFCX_POLY_F32
-    acc = jnp.full_like(Y, coeffs[-1])
-    for a in coeffs[-2::-1]:
+    acc = jnp.full_like(Y, _ERFCX_POLY[-1])
+    for a in _ERFCX_POLY[-2::-1]:
         acc = acc * Y + a
     return acc
 
@@ -157,9 +152,9 @@ def chapman_function(x: Float[ArrayLike, "..."], mu: Float[ArrayLike, "..."]) ->
     that). ``benchmarks``/tests measure it against quadrature: < 2e-4 for air.
 
     ``erfcx`` is evaluated with a polynomial in ``Y = (y - 2) / (y + 2)``
-    (Shepherd & Laframboise 1981; relative error < 1.3e-7 in float32, 1.2e-12 in
-    float64), written in ``p = 1 / q = sqrt(2 z / x)`` so that the zenith
-    (``z = 0``) needs no asymptotic branch: ``Ch = sqrt(pi) L(Y) / (p + 2 mu)``.
+    (Shepherd & Laframboise 1981; relative error < 1.3e-7, float32 and float64),
+    written in ``p = 1 / q = sqrt(2 z / x)`` so that the zenith (``z = 0``) needs
+    no asymptotic branch: ``Ch = sqrt(pi) L(Y) / (p + 2 mu)``.
     About 10x cheaper than ``exp(y^2) erfc(y)``; gradients are finite everywhere.
 
     Example:

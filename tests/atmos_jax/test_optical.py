@@ -69,3 +69,20 @@ def test_path_length_zero_gives_no_inscattering():
 def test_eq13_14():
     assert float(aj.radiance_along_ray(0.5, 2.0, 0.25)) == 1.25
     assert float(aj.sky_radiance_from_inscattering(0.3)) == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_chapman_erfcx_polynomial_within_its_stated_error(dtype):
+    """The erfcx polynomial behind chapman_from_p: within 1.3e-7 of scipy's erfcx on [0, 1e8] (float32's
+    rounding on top in float32); test_chapman_zenith_is_exact_and_horizon_known checks its two exact ends."""
+    import scipy.special
+
+    from atmos_jax._optical import chapman_from_p
+
+    y = np.concatenate([np.linspace(0.0, 10.0, 4001), np.geomspace(10.0, 1e8, 400)])
+    # Ch = sqrt(pi) L(Y) / (p + 2 mu) with L(Y) ~ (1 + 2 y) erfcx(y), y = mu / p: at p = 1, Ch = sqrt(pi) erfcx(mu)
+    p = jnp.ones(y.shape, dtype)
+    ch = np.asarray(chapman_from_p(p, jnp.asarray(y, dtype)), np.float64)
+    expected = np.sqrt(np.pi) * scipy.special.erfcx(y)  # Ch at p = 1: sqrt(pi) erfcx(mu / p) / p
+    tol = 1.3e-7 if dtype == jnp.float64 else 1.3e-7 + 8 * float(jnp.finfo(dtype).eps)
+    assert np.max(np.abs(ch / expected - 1.0)) < tol
