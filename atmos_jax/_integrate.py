@@ -301,7 +301,8 @@ def inscattering_spherical(
       called from one thread per core, shared);
     * the channel-independent node quantities computed once per node, then every band in one pass of
       ``exp`` over (nodes, bands, pixels), into a buffer of its own (``band_sums_buffered``);
-    * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that.
+    * pixels in tiles of ``tile_pixels`` (``lax.map``) when there are more than twice that; a tile with no
+      view above the horizon is 0 without computing (``render`` packs a frame's dark pixels into such tiles).
 
     Directions below the horizon (``mu_view < 0``) return 0.
     """
