@@ -334,9 +334,10 @@ def inscattering_spherical(
             return _spherical_tile(*with_rays(*per_pixel), *consts, sun_fit, n_nodes)
 
         def tile(a):  # a tile with no view above the horizon is 0 without computing (``render`` packs them last)
-            return jax.lax.cond(jnp.any(a[-1] >= -HORIZON_TOLERANCE),
+            _, _, _, tile_mu_view = a  # as per_pixel
+            return jax.lax.cond(jnp.any(tile_mu_view >= -HORIZON_TOLERANCE),
                                 lambda a: _spherical_tile(*with_rays(*a), *consts, sun_fit, n_nodes),
-                                lambda a: jnp.zeros((sca_r.shape[0], a[-1].shape[0]), dtype), a)
+                                lambda a: jnp.zeros((sca_r.shape[0], tile_mu_view.shape[0]), dtype), a)
 
         # (..., P) arrays, (B, P) result
         return _map_pixel_tiles(tile, per_pixel, tile_pixels, axis=-1)

@@ -269,10 +269,9 @@ def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
     solved once for the block."""
     radiance_fn = _with_one_field(sky_radiance, sun_dir, params, model, True)
     lit = seen & (view_dirs[:, 2] >= -HORIZON_TOLERANCE)
-    slot = _lit_first(lit)
-    n_lit = jnp.sum(lit)
+    slot, n_lit = _lit_first(lit)
     packed_lit = jnp.arange(lit.shape[0]) < n_lit
-    down = jnp.zeros_like(view_dirs).at[:, 2].set(-1.0)
+    down = jnp.asarray([0.0, 0.0, -1.0], view_dirs.dtype)  # the dark pixels' view: their tiles are skipped
     packed = jnp.where(packed_lit[:, None], view_dirs.at[slot].set(view_dirs, unique_indices=True), down)
     out = _chunked_radiance(packed, packed_lit, sun_dir, params, model, chunk_pixels, radiance_fn, True)[slot]
     return jnp.where(lit[:, None], out, jnp.zeros_like(out))
@@ -280,10 +279,10 @@ def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
 
 def _lit_first(lit):
     """Each pixel's slot when the ``lit`` ones are packed first, in order, and the others after them, in order
-    (a permutation)."""
+    (a permutation), and the number of lit pixels."""
     n_lit_before = jnp.cumsum(lit) - lit
-    index = jnp.arange(lit.shape[0])
-    return jnp.where(lit, n_lit_before, jnp.sum(lit) + index - n_lit_before)
+    n_lit = jnp.sum(lit)
+    return jnp.where(lit, n_lit_before, n_lit + jnp.arange(lit.shape[0]) - n_lit_before), n_lit
 
 
 @eqx.filter_jit
