@@ -8,6 +8,8 @@ import pytest
 
 from atmos_jax import EquirectangularCamera, FisheyeEquidistantCamera, PinholeCamera, render, render_directions
 
+from ._jaxprs import equations
+
 
 class StandInParams(eqx.Module):
     c: jax.Array
@@ -173,30 +175,16 @@ def test_multiple_scattering_render_solves_the_field_once_and_equals_the_model()
     # one SOS solve per frame: the chunk loop (a scan of length 5 = ceil(300 / 64)) holds no loop of its own,
     # the SOS order series (a scan) runs outside it
     jaxpr = jax.make_jaxpr(lambda pp: render_directions(d, sun, pp, model, chunk_pixels=64))(p)
-    chunk_loops = [e for e in _equations(jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
+    chunk_loops = [e for e in equations(jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
     assert len(chunk_loops) == 1
     loops = lambda js: sum(e.primitive.name in ("scan", "while") for e in js)  # noqa: E731
     # the chunk loop's body holds as many loops as that of the single-scattering render: none from the SOS
     single_jaxpr = jax.make_jaxpr(lambda pp: render_directions(d, sun, pp, model.replace(multiple_scattering="none"),
                                                                chunk_pixels=64))(p)
-    single_loops = [e for e in _equations(single_jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
-    assert loops(_equations(chunk_loops[0].params["jaxpr"].jaxpr)) == loops(_equations(single_loops[0].params["jaxpr"].jaxpr))
-    assert loops(_equations(jaxpr.jaxpr)) > loops(_equations(single_jaxpr.jaxpr))  # the SOS loop, outside the chunks
-
-
-def _equations(jaxpr):
-    """Every equation of a jaxpr and of the jaxprs nested in its equations' parameters."""
-    out = []
-    for e in jaxpr.eqns:
-        out.append(e)
-        for v in e.params.values():
-            for sub in (v if isinstance(v, (tuple, list)) else [v]):
-                inner = getattr(sub, "jaxpr", None)
-                if inner is not None and hasattr(inner, "eqns"):
-                    out += _equations(inner)
-                elif hasattr(sub, "eqns"):
-                    out += _equations(sub)
-    return out
+    single_loops = [e for e in equations(single_jaxpr.jaxpr) if e.primitive.name == "scan" and e.params["length"] == 5]
+    assert (loops(equations(chunk_loops[0].params["jaxpr"].jaxpr))
+            == loops(equations(single_loops[0].params["jaxpr"].jaxpr)))
+    assert loops(equations(jaxpr.jaxpr)) > loops(equations(single_jaxpr.jaxpr))  # the SOS loop, outside the chunks
 
 
 def test_render_in_blocks_equals_the_traced_program():
@@ -309,7 +297,7 @@ def test_lit_pixels_are_packed_first_and_the_image_is_unchanged():
     from atmos_jax._render import _lit_first
 
     lit = jnp.array([False, True, True, False, True, False])
-    slot = np.asarray(_lit_first(lit))
+    slot = np.asarray(_lit_first(lit)[0])
     assert slot[[1, 2, 4]].tolist() == [0, 1, 2] and slot[[0, 3, 5]].tolist() == [3, 4, 5]
     # a fisheye tilted 45 deg down from the zenith: corners outside its circle, a third of it below the horizon
     cam = KannalaBrandtCamera(64, 48, 15.0, 15.0, 32.0, 24.0, pitch_deg=45.0, theta_max_deg=90.0)

@@ -18,6 +18,8 @@ from atmos_jax._integrate import inscattering_quadrature, inscattering_spherical
 from atmos_jax._optical import chapman_function
 from atmos_jax._sun_path_fit import FIT_MU_MIN, fitted_sun_lengths
 
+from ._jaxprs import equations
+
 Z, A = np.meshgrid(np.deg2rad(np.r_[np.linspace(0, 88, 9), 89.5, 90.0, 93.0]), np.deg2rad(np.arange(0, 360, 30)),
                    indexing="ij")
 VIEWS = np.asarray(aj.direction_from_angles(Z, A)).reshape(-1, 3)  # 144 directions, 12 below the horizon
@@ -130,11 +132,11 @@ def test_a_tile_below_the_horizon_is_skipped_with_the_same_values_and_gradient()
         np.testing.assert_allclose(float(getattr(g_tiled, name)), float(getattr(g_whole, name)), rtol=1e-10)
     # the skip itself: the tile loop's body has a conditional on whether any of the tile's views is above the
     # horizon (a reduce_or), one branch filling zeros, the other computing the tile
-    bodies = [e.params["jaxpr"].jaxpr for e in _eqns(jax.make_jaxpr(lambda q: _radiance(v, sun, q, tile=12))(p).jaxpr)
-              if e.primitive.name == "scan"]
+    jaxpr = jax.make_jaxpr(lambda q: _radiance(v, sun, q, tile=12))(p).jaxpr
+    bodies = [e.params["jaxpr"].jaxpr for e in equations(jaxpr) if e.primitive.name == "scan"]
 
     def zeros_only(branch):
-        return {x.primitive.name for x in _eqns(branch.jaxpr)} <= {"broadcast_in_dim", "convert_element_type"}
+        return {x.primitive.name for x in equations(branch.jaxpr)} <= {"broadcast_in_dim", "convert_element_type"}
 
     def producers(var, body):  # the primitives var is computed from within the body, nearest first
         for x in reversed(body.eqns):
@@ -146,14 +148,3 @@ def test_a_tile_below_the_horizon_is_skipped_with_the_same_values_and_gradient()
              and "reduce_or" in producers(e.invars[0], body)
              and sorted(map(zeros_only, e.params["branches"])) == [False, True]]
     assert skips and len(skips) == len(bodies)  # each tile loop (the fitted and the exact sun path)
-
-
-def _eqns(jaxpr):
-    """Every equation of ``jaxpr`` and of the jaxprs nested in its equations' parameters."""
-    for eqn in jaxpr.eqns:
-        yield eqn
-        for value in eqn.params.values():
-            for sub in value if isinstance(value, (tuple, list)) else (value,):
-                inner = getattr(sub, "jaxpr", None)
-                if inner is not None:
-                    yield from _eqns(inner if hasattr(inner, "eqns") else inner.jaxpr)
