@@ -74,22 +74,23 @@ def test_render_is_differentiable_wrt_params():
 
 
 def test_large_panorama_renders_in_float32():
-    # the real model (cheap configuration) over a 4096x2048 panorama, chunked
+    # the real model (cheap configuration) over a 2048x1024 panorama (2^21 pixels), chunked; the 4096x2048 one's
+    # time and memory are benchmarks.bench_scaling's
     import atmos_jax
 
-    cam = EquirectangularCamera(4096, 2048, yaw_deg=np.float32(0.0))
+    cam = EquirectangularCamera(2048, 1024, yaw_deg=np.float32(0.0))
     params = atmos_jax.Params.from_turbidity(3.0).astype(jnp.float32)
     model = atmos_jax.Model(geometry="plane-parallel", nodes=4)
     image = render(cam, SUN.astype(jnp.float32), params, model, chunk_pixels=1 << 18)
-    assert image.shape == (2048, 4096, 3) and image.dtype == jnp.float32
+    assert image.shape == (1024, 2048, 3) and image.dtype == jnp.float32
     assert bool(jnp.all(image >= 0))
     assert bool(jnp.all(jnp.isfinite(image)))
     assert float(image[-1].max()) == 0.0 and float(image[0].min()) > 0.0   # below / above the horizon
-    # 8 blocks of 2^20 pixels (256 rows each): the rows either side of a block boundary as the model gives them
-    rows, cols = jnp.meshgrid(jnp.arange(255, 258, dtype=jnp.float32) + 0.5, jnp.arange(4096, dtype=jnp.float32) + 0.5,
+    # 2 blocks of 2^20 pixels (512 rows each): the rows either side of the block boundary as the model gives them
+    rows, cols = jnp.meshgrid(jnp.arange(511, 514, dtype=jnp.float32) + 0.5, jnp.arange(2048, dtype=jnp.float32) + 0.5,
                               indexing="ij")
     direct = render_directions(cam.pixel_directions(cols, rows), SUN.astype(jnp.float32), params, model)
-    np.testing.assert_allclose(np.asarray(image[255:258]), np.asarray(direct), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(image[511:514]), np.asarray(direct), rtol=1e-5, atol=1e-7)
 
 
 def test_bad_arguments():
