@@ -280,8 +280,8 @@ def _block_radiance(view_dirs, seen, sun_dir, params, model, chunk_pixels: int):
 def _lit_first(lit):
     """Each pixel's slot when the ``lit`` ones are packed first, in order, and the others after them, in order
     (a permutation), and the number of lit pixels."""
-    n_lit_before = jnp.cumsum(lit) - lit
-    n_lit = jnp.sum(lit)
+    n_lit_through = jnp.cumsum(lit)  # its last entry is the lit count: no second pass to sum them
+    n_lit_before, n_lit = n_lit_through - lit, n_lit_through[-1]
     return jnp.where(lit, n_lit_before, n_lit + jnp.arange(lit.shape[0]) - n_lit_before), n_lit
 
 
